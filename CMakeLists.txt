@@ -1,0 +1,128 @@
+# USER-RUBBLE: builds the LAMMPS plugin rubbleplugin.so from src/USER-RUBBLE.
+#
+# Two ways to find LAMMPS:
+#  1. An installed LAMMPS (cluster route): -D LAMMPS_DIR=<prefix>/lib/cmake/LAMMPS or a
+#     CMAKE_PREFIX_PATH containing it; found with find_package(LAMMPS CONFIG). That LAMMPS must
+#     have been built with -D PKG_PLUGIN=on -D BUILD_SHARED_LIBS=on and its headers installed.
+#  2. Otherwise the `lammps` wheel of the Python interpreter given by Python3_EXECUTABLE (or the
+#     active virtual environment). The wheel's own LAMMPSConfig.cmake resolves its prefix one
+#     level too high, so it is not used; headers, liblammps.so.0 and -DLAMMPS_SMALLBIG are taken
+#     directly, and MPI comes from the `mpich` wheel in the same environment.
+cmake_minimum_required(VERSION 3.16)
+if(CMAKE_SOURCE_DIR STREQUAL CMAKE_BINARY_DIR)
+  message(FATAL_ERROR "USER-RUBBLE: in-source builds are not allowed. Use e.g. "
+                      "`cmake -S . -B build` (and remove CMakeCache.txt and CMakeFiles/ here).")
+endif()
+project(USER-RUBBLE VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+# Oldest LAMMPS accepted: 22 Jul 2025 (stable). It is the release this package is tested against;
+# the plugin uses the neighbor-request flag API, the Comm::reverse_comm_variable hook and the
+# per-atom restart callbacks as they are in that release, and earlier stables changed some of them.
+set(RUBBLE_MIN_LAMMPS_NUM 20250722)
+set(RUBBLE_MIN_LAMMPS_TEXT "22 Jul 2025")
+
+# Test hook: pretend the plugin was built for another LAMMPS version (to exercise the load check).
+set(RUBBLE_FAKE_BUILD_VERSION "" CACHE STRING "testing only: numeric LAMMPS version to record")
+
+set(_rubble_found_how "")
+if(LAMMPS_DIR OR CMAKE_PREFIX_PATH)
+  find_package(LAMMPS CONFIG QUIET)
+  if(NOT LAMMPS_FOUND)
+    message(FATAL_ERROR
+      "USER-RUBBLE: no LAMMPS CMake package found at LAMMPS_DIR='${LAMMPS_DIR}' "
+      "CMAKE_PREFIX_PATH='${CMAKE_PREFIX_PATH}'. Point LAMMPS_DIR at the directory holding "
+      "LAMMPSConfig.cmake of a LAMMPS installed with -D PKG_PLUGIN=on -D BUILD_SHARED_LIBS=on "
+      "(usually <prefix>/lib/cmake/LAMMPS), or drop it to build against the Python wheel.")
+  endif()
+  set(_rubble_found_how "installed LAMMPS (${LAMMPS_DIR})")
+  # LAMMPS_VERSION from the config file looks like 2025.7.22 (or with a fourth update number).
+  string(REPLACE "." ";" _v "${LAMMPS_VERSION}")
+  list(GET _v 0 _y)
+  list(GET _v 1 _m)
+  list(GET _v 2 _d)
+  find_package(MPI REQUIRED COMPONENTS CXX)
+  set(RUBBLE_LAMMPS_TARGETS LAMMPS::lammps MPI::MPI_CXX)
+else()
+  find_package(Python3 COMPONENTS Interpreter)
+  if(NOT Python3_Interpreter_FOUND)
+    message(FATAL_ERROR "USER-RUBBLE: no LAMMPS found: neither LAMMPS_DIR nor a Python "
+                        "interpreter with the `lammps` wheel. Run `make` (creates .venv) or pass "
+                        "-D LAMMPS_DIR=<prefix>/lib/cmake/LAMMPS.")
+  endif()
+  execute_process(
+    COMMAND "${Python3_EXECUTABLE}" -c
+      "import importlib.util as u, os, sys; s=u.find_spec('lammps'); s or sys.exit(1); print(os.path.dirname(s.origin))"
+    OUTPUT_VARIABLE _lmp_pkg OUTPUT_STRIP_TRAILING_WHITESPACE RESULT_VARIABLE _rc)
+  if(NOT _rc EQUAL 0 OR NOT EXISTS "${_lmp_pkg}/include/lammps/lammps.h")
+    message(FATAL_ERROR "USER-RUBBLE: the Python at ${Python3_EXECUTABLE} has no `lammps` wheel "
+                        "with headers (looked for <site-packages>/lammps/include/lammps/lammps.h). "
+                        "Run `make venv` or `pip install -r requirements.txt`, or give "
+                        "-D LAMMPS_DIR=<prefix>/lib/cmake/LAMMPS.")
+  endif()
+  execute_process(
+    COMMAND "${Python3_EXECUTABLE}" -c "import importlib.metadata as m; print(m.version('lammps'))"
+    OUTPUT_VARIABLE _lmp_ver OUTPUT_STRIP_TRAILING_WHITESPACE)
+  execute_process(
+    COMMAND "${Python3_EXECUTABLE}" -c
+      "import importlib.metadata as m, pathlib; f=[p for p in m.files('mpich') if p.name in ('mpi.h','libmpi.so.12')]; print(';'.join(str(p.locate().resolve()) for p in f))"
+    OUTPUT_VARIABLE _mpi_files OUTPUT_STRIP_TRAILING_WHITESPACE RESULT_VARIABLE _rc2)
+  set(_mpi_inc "")
+  set(_mpi_lib "")
+  foreach(_f IN LISTS _mpi_files)
+    if(_f MATCHES "mpi\\.h$")
+      get_filename_component(_mpi_inc "${_f}" DIRECTORY)
+    elseif(_f MATCHES "libmpi\\.so\\.12$")
+      set(_mpi_lib "${_f}")
+    endif()
+  endforeach()
+  if(NOT _mpi_inc OR NOT _mpi_lib)
+    message(FATAL_ERROR "USER-RUBBLE: the `lammps` wheel needs the `mpich` wheel (mpi.h and "
+                        "libmpi.so.12) in the same environment; none found. "
+                        "`pip install -r requirements.txt` installs it.")
+  endif()
+  set(_rubble_found_how "Python wheel (${_lmp_pkg})")
+  string(REPLACE "." ";" _v "${_lmp_ver}")
+  list(GET _v 0 _y)
+  list(GET _v 1 _m)
+  list(GET _v 2 _d)
+  add_library(rubble_lammps SHARED IMPORTED)
+  set_target_properties(rubble_lammps PROPERTIES
+    IMPORTED_LOCATION "${_lmp_pkg}/liblammps.so.0"
+    INTERFACE_INCLUDE_DIRECTORIES "${_lmp_pkg}/include/lammps;${_mpi_inc}"
+    INTERFACE_COMPILE_DEFINITIONS "LAMMPS_SMALLBIG")
+  add_library(rubble_mpi SHARED IMPORTED)
+  set_target_properties(rubble_mpi PROPERTIES IMPORTED_LOCATION "${_mpi_lib}")
+  set(RUBBLE_LAMMPS_TARGETS rubble_lammps rubble_mpi)
+  set(LAMMPS_VERSION "${_lmp_ver}")
+endif()
+
+math(EXPR RUBBLE_BUILT_NUM "${_y} * 10000 + ${_m} * 100 + ${_d}")
+message(STATUS "USER-RUBBLE: using ${_rubble_found_how}, LAMMPS version ${LAMMPS_VERSION} "
+               "(${RUBBLE_BUILT_NUM})")
+if(RUBBLE_BUILT_NUM LESS RUBBLE_MIN_LAMMPS_NUM)
+  message(FATAL_ERROR "USER-RUBBLE: LAMMPS ${LAMMPS_VERSION} is older than the oldest supported "
+                      "release, ${RUBBLE_MIN_LAMMPS_TEXT} (${RUBBLE_MIN_LAMMPS_NUM}): the plugin "
+                      "relies on the plugin, neighbor-request and per-atom restart APIs of that "
+                      "release. Build a newer LAMMPS.")
+endif()
+if(RUBBLE_FAKE_BUILD_VERSION)
+  set(RUBBLE_BUILT_NUM "${RUBBLE_FAKE_BUILD_VERSION}")
+  message(WARNING "USER-RUBBLE: recording fake LAMMPS version ${RUBBLE_BUILT_NUM} (testing)")
+endif()
+
+file(GLOB RUBBLE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/USER-RUBBLE/*.cpp)
+add_library(rubbleplugin MODULE ${RUBBLE_SOURCES})
+target_link_libraries(rubbleplugin PRIVATE ${RUBBLE_LAMMPS_TARGETS})
+target_compile_definitions(rubbleplugin PRIVATE RUBBLE_BUILT_LAMMPS_NUM=${RUBBLE_BUILT_NUM}
+                                                RUBBLE_PACKAGE_VERSION="${PROJECT_VERSION}")
+target_compile_options(rubbleplugin PRIVATE -Wall -Wextra)
+set_target_properties(rubbleplugin PROPERTIES PREFIX "" SUFFIX ".so"
+                      LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})

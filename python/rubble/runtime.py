@@ -1,0 +1,213 @@
+"""Find the plugin, MPI and LAMMPS, and start LAMMPS with USER-RUBBLE loaded.
+
+Nothing here needs the user to set library paths: MPI is resolved from the ``mpich`` wheel and
+the plugin from ``build/rubbleplugin.so`` of this repository (or ``$RUBBLE_PLUGIN``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import re
+import shutil
+import subprocess
+import sys
+from importlib import metadata
+from pathlib import Path
+from typing import Mapping, Optional, Sequence
+
+PLUGIN_NAME = "rubbleplugin.so"
+
+
+def repo_root() -> Path:
+    """Top directory of the USER-RUBBLE checkout this package was installed from."""
+    return Path(__file__).resolve().parents[2]
+
+
+def find_plugin() -> Path:
+    """Path of ``rubbleplugin.so``.
+
+    Looks at ``$RUBBLE_PLUGIN`` (a file), then ``build/rubbleplugin.so`` of the checkout.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the plugin has not been built; the message says how to build it.
+    """
+    env = os.environ.get("RUBBLE_PLUGIN")
+    if env:
+        p = Path(env)
+        if not p.is_file():
+            raise FileNotFoundError(f"RUBBLE_PLUGIN={env} is not a file")
+        return p.resolve()
+    p = repo_root() / "build" / PLUGIN_NAME
+    if not p.is_file():
+        raise FileNotFoundError(f"{p} not found: run `make` in {repo_root()} to build the plugin")
+    return p
+
+
+def plugin_dir() -> str:
+    """Directory of the plugin, for the ``lammps.plugins`` entry point ('' if not built)."""
+    try:
+        return str(find_plugin().parent)
+    except FileNotFoundError:
+        return ""
+
+
+def mpi_library() -> Optional[Path]:
+    """``libmpi.so.12`` of the ``mpich`` wheel, or None when that wheel is absent."""
+    try:
+        files = metadata.files("mpich") or []
+    except metadata.PackageNotFoundError:
+        return None
+    for f in files:
+        if f.name == "libmpi.so.12":
+            return Path(f.locate()).resolve()
+    return None
+
+
+def lammps_package_dir() -> Path:
+    import importlib.util
+
+    spec = importlib.util.find_spec("lammps")
+    if spec is None or spec.origin is None:
+        raise ImportError("the `lammps` Python package is not installed: run `make venv`")
+    return Path(spec.origin).parent
+
+
+def _preload_mpi() -> None:
+    lib = mpi_library()
+    if lib is not None:
+        ctypes.CDLL(str(lib), mode=ctypes.RTLD_GLOBAL)
+
+
+def lmp_environment(base: Optional[Mapping[str, str]] = None) -> dict:
+    """Environment in which the LAMMPS executable finds MPI and auto-loads the plugin."""
+    env = dict(os.environ if base is None else base)
+    lib = mpi_library()
+    if lib is not None:
+        env["LD_LIBRARY_PATH"] = os.pathsep.join(
+            p for p in (str(lib.parent), env.get("LD_LIBRARY_PATH", "")) if p
+        )
+    env["LAMMPS_PLUGIN_PATH"] = str(find_plugin().parent)
+    env.setdefault("OMP_NUM_THREADS", "1")
+    return env
+
+
+def lmp_command(nprocs: int = 1) -> list:
+    """Command line that starts the LAMMPS executable on ``nprocs`` MPI ranks."""
+    exe = lammps_package_dir() / "lmp"
+    if not exe.is_file():
+        found = shutil.which("lmp")
+        if not found:
+            raise FileNotFoundError("no LAMMPS executable found (lammps wheel missing?)")
+        exe = Path(found)
+    if nprocs <= 1:
+        return [str(exe)]
+    mpirun = Path(sys.executable).parent / "mpirun"
+    if not mpirun.exists():
+        found = shutil.which("mpirun")
+        if not found:
+            raise FileNotFoundError("no mpirun found: install the mpich wheel (make venv)")
+        mpirun = Path(found)
+    return [str(mpirun), "-np", str(nprocs), str(exe)]
+
+
+class LammpsError(RuntimeError):
+    """A LAMMPS run stopped with an error; ``.message`` holds LAMMPS' ERROR line."""
+
+    def __init__(self, message: str, output: str = ""):
+        super().__init__(message)
+        self.message = message
+        self.output = output
+
+
+def _error_line(text: str) -> str:
+    for line in text.splitlines():
+        if "ERROR" in line:
+            return line.strip()
+    tail = text.strip().splitlines()[-5:]
+    return " | ".join(tail) if tail else "LAMMPS failed without output"
+
+
+def run_deck(
+    deck: os.PathLike | str,
+    variables: Optional[Mapping[str, object]] = None,
+    nprocs: int = 1,
+    cwd: Optional[os.PathLike | str] = None,
+    log: Optional[str] = "log.lammps",
+    screen: bool = False,
+    timeout: Optional[float] = None,
+    extra_args: Sequence[str] = (),
+) -> subprocess.CompletedProcess:
+    """Run a LAMMPS input deck with the plugin loaded.
+
+    Parameters
+    ----------
+    deck : path
+        Input file.
+    variables : mapping, optional
+        Index variables passed as ``-var name value``.
+    nprocs : int
+        MPI ranks.
+    cwd : path, optional
+        Working directory (defaults to the deck's directory).
+    log : str or None
+        Log file name (``None`` for no log).
+    screen : bool
+        Stream LAMMPS' screen output to this process' stdout instead of capturing it.
+
+    Raises
+    ------
+    LammpsError
+        When LAMMPS exits with an error; the message is LAMMPS' ERROR line.
+    """
+    deck = Path(deck).resolve()
+    cmd = lmp_command(nprocs) + ["-in", str(deck), "-nocite"]
+    cmd += ["-log", log if log else "none"]
+    for k, v in (variables or {}).items():
+        cmd += ["-var", str(k), str(v)]
+    cmd += list(extra_args)
+    kw = dict(cwd=str(cwd or deck.parent), env=lmp_environment(), timeout=timeout)
+    if screen:
+        proc = subprocess.run(cmd, text=True, **kw)
+        out = ""
+    else:
+        proc = subprocess.run(cmd, text=True, capture_output=True, **kw)
+        out = proc.stdout + proc.stderr
+    if proc.returncode != 0:
+        raise LammpsError(_error_line(out), out)
+    proc.output = out  # type: ignore[attr-defined]
+    return proc
+
+
+def lammps_instance(args: Optional[Sequence[str]] = None, comm=None, load_plugin: bool = True):
+    """A ``lammps.lammps`` instance with MPI resolved and the plugin loaded.
+
+    Parameters
+    ----------
+    args : sequence of str, optional
+        LAMMPS command-line arguments (default: no log file, no screen output).
+    comm : mpi4py communicator, optional
+    load_plugin : bool
+        Issue ``plugin load`` for ``rubbleplugin.so``.
+    """
+    _preload_mpi()
+    # The instance loads the plugin explicitly; an inherited auto-load path would load it twice.
+    os.environ.pop("LAMMPS_PLUGIN_PATH", None)
+    import lammps
+
+    if args is None:
+        args = ["-log", "none", "-screen", "none", "-nocite"]
+    lmp = lammps.lammps(cmdargs=list(args), comm=comm)
+    if load_plugin:
+        lmp.command(f"plugin load {find_plugin()}")
+    return lmp
+
+
+def lammps_version() -> str:
+    """Version string of the LAMMPS wheel, e.g. '2025.7.22.4.0'."""
+    return metadata.version("lammps")
+
+
+_ver_re = re.compile(r"LAMMPS \((.*?)\)")

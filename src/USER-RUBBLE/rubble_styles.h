@@ -1,0 +1,29 @@
+/* ----------------------------------------------------------------------
+   USER-RUBBLE: the styles the plugin registers, one line a style:
+     RUBBLE_PAIR(name, class, info)  or  RUBBLE_STYLE("fix"|"compute", name, class, info)
+------------------------------------------------------------------------- */
+#ifndef RUBBLE_STYLES_H
+#define RUBBLE_STYLES_H
+
+#include "compute_rubble_contacts.h"
+#include "fix_rubble_history.h"
+#include "pair_rubble.h"
+
+#define RUBBLE_STYLE_LIST_CONTACT                                                               \
+  RUBBLE_PAIR("rubble", LAMMPS_NS::PairRubble, "rubble-pile contact model")                     \
+  RUBBLE_STYLE("fix", "rubble/history", LAMMPS_NS::FixRubbleHistory,                            \
+               "contact history store of pair rubble (internal)")                              \
+  RUBBLE_STYLE("compute", "rubble/contacts", LAMMPS_NS::ComputeRubbleContacts,                  \
+               "per-contact data of pair rubble")
+
+#if __has_include("fix_gravity_tree.h")
+#include "fix_gravity_tree.h"
+#define RUBBLE_STYLE_LIST_GRAVITY                                                               \
+  RUBBLE_STYLE("fix", "gravity/tree", LAMMPS_NS::FixGravityTree, "Barnes-Hut self-gravity")
+#else
+#define RUBBLE_STYLE_LIST_GRAVITY
+#endif
+
+#define RUBBLE_STYLE_LIST RUBBLE_STYLE_LIST_CONTACT RUBBLE_STYLE_LIST_GRAVITY
+
+#endif

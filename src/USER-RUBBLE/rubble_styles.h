@@ -5,16 +5,19 @@
 #ifndef RUBBLE_STYLES_H
 #define RUBBLE_STYLES_H
 
+#if __has_include("pair_rubble.h")
 #include "compute_rubble_contacts.h"
 #include "fix_rubble_history.h"
 #include "pair_rubble.h"
-
 #define RUBBLE_STYLE_LIST_CONTACT                                                               \
   RUBBLE_PAIR("rubble", LAMMPS_NS::PairRubble, "rubble-pile contact model")                     \
   RUBBLE_STYLE("fix", "rubble/history", LAMMPS_NS::FixRubbleHistory,                            \
                "contact history store of pair rubble (internal)")                              \
   RUBBLE_STYLE("compute", "rubble/contacts", LAMMPS_NS::ComputeRubbleContacts,                  \
                "per-contact data of pair rubble")
+#else
+#define RUBBLE_STYLE_LIST_CONTACT
+#endif
 
 #if __has_include("fix_gravity_tree.h")
 #include "fix_gravity_tree.h"

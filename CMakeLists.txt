@@ -119,6 +119,10 @@ if(RUBBLE_FAKE_BUILD_VERSION)
 endif()
 
 file(GLOB RUBBLE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/USER-RUBBLE/*.cpp)
+set(RUBBLE_SKIP "" CACHE STRING "development only: source basenames to leave out")
+foreach(_skip IN LISTS RUBBLE_SKIP)
+  list(FILTER RUBBLE_SOURCES EXCLUDE REGEX "/${_skip}\\.cpp$")
+endforeach()
 add_library(rubbleplugin MODULE ${RUBBLE_SOURCES})
 target_link_libraries(rubbleplugin PRIVATE ${RUBBLE_LAMMPS_TARGETS})
 target_compile_definitions(rubbleplugin PRIVATE RUBBLE_BUILT_LAMMPS_NUM=${RUBBLE_BUILT_NUM}

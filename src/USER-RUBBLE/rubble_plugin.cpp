@@ -81,15 +81,15 @@ extern "C" void lammpsplugin_init(void *lmpptr, void *handle, void *regfunc)
   plugin.author = "USER-RUBBLE developers";
   plugin.handle = handle;
 
-#define RUBBLE_PAIR(name, cls, text)                                       \
+#define RUBBLE_PAIR(style_name, cls, text)                                 \
   plugin.style = "pair";                                                   \
-  plugin.name = name;                                                      \
+  plugin.name = style_name;                                                \
   plugin.info = text " (USER-RUBBLE " RUBBLE_PACKAGE_VERSION ")";          \
   plugin.creator.v1 = (lammpsplugin_factory1 *) &pair_creator<cls>;        \
   (*register_plugin)(&plugin, lmp);
-#define RUBBLE_STYLE(kind, name, cls, text)                                \
+#define RUBBLE_STYLE(kind, style_name, cls, text)                          \
   plugin.style = kind;                                                     \
-  plugin.name = name;                                                      \
+  plugin.name = style_name;                                                \
   plugin.info = text " (USER-RUBBLE " RUBBLE_PACKAGE_VERSION ")";          \
   plugin.creator.v2 = (lammpsplugin_factory2 *) &style_creator<cls>;       \
   (*register_plugin)(&plugin, lmp);

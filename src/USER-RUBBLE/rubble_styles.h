@@ -19,7 +19,7 @@
 #define RUBBLE_STYLE_LIST_CONTACT
 #endif
 
-#if __has_include("fix_gravity_tree.h")
+#if __has_include("fix_gravity_tree.h") && !defined(RUBBLE_WITHOUT_GRAVITY)
 #include "fix_gravity_tree.h"
 #define RUBBLE_STYLE_LIST_GRAVITY                                                               \
   RUBBLE_STYLE("fix", "gravity/tree", LAMMPS_NS::FixGravityTree, "Barnes-Hut self-gravity")

@@ -1,0 +1,118 @@
+/* ----------------------------------------------------------------------
+   USER-RUBBLE: compute rubble/contacts (see docs/compute_rubble_contacts.md).
+
+   Local columns (one row per contact, each contact once):
+     1 id1  2 id2  3-5 contact point  6-8 unit normal from id1 to id2  9 overlap
+     10 fn (spring-dashpot normal force, compressive positive)  11 fn_tot (with cohesion)
+     12-14 tangential force on id1  15-17 rolling torque on id1  18-20 twisting torque on id1
+     21 A_eff  22 S_N = fn_tot / A_eff  23 sliding  24 rolling  25 twisting (1 if capped)
+     26-28 total contact force on id1
+   Per-atom vector: number of contacts of each atom in the group.
+------------------------------------------------------------------------- */
+
+#include "compute_rubble_contacts.h"
+
+#include "atom.h"
+#include "error.h"
+#include "fix_rubble_history.h"
+#include "force.h"
+#include "memory.h"
+#include "pair_rubble.h"
+#include "update.h"
+
+using namespace LAMMPS_NS;
+
+/* ---------------------------------------------------------------------- */
+
+ComputeRubbleContacts::ComputeRubbleContacts(LAMMPS *lmp, int narg, char **arg) :
+    Compute(lmp, narg, arg), pair(nullptr), nmax_local(0), nmax_atom(0)
+{
+  if (narg != 3)
+    error->all(FLERR, "compute {} takes no arguments beyond the group (got {} extra)", style,
+               narg - 3);
+  local_flag = 1;
+  size_local_rows = 0;
+  size_local_cols = PairRubble::NRECORD;
+  peratom_flag = 1;
+  size_peratom_cols = 0;
+  timeflag = 1;    // pair rubble records contacts on the steps this compute is invoked on
+  array_local = nullptr;
+  vector_atom = nullptr;
+}
+
+/* ---------------------------------------------------------------------- */
+
+ComputeRubbleContacts::~ComputeRubbleContacts()
+{
+  memory->destroy(array_local);
+  memory->destroy(vector_atom);
+}
+
+/* ---------------------------------------------------------------------- */
+
+void ComputeRubbleContacts::init()
+{
+  pair = dynamic_cast<PairRubble *>(force->pair_match("rubble", 1));
+  if (!pair) error->all(FLERR, "compute {} requires pair_style rubble", style);
+  pair->request_records(this);
+}
+
+/* ---------------------------------------------------------------------- */
+
+void ComputeRubbleContacts::compute_local()
+{
+  invoked_local = update->ntimestep;
+  if (pair->records_step() != update->ntimestep)
+    error->all(FLERR,
+               "compute {}: pair rubble has no contact records for step {} (it records them "
+               "on the steps that dumps and thermo output ask for; use this compute from "
+               "dump local or thermo)",
+               style, update->ntimestep);
+  const std::vector<double> &rec = pair->contact_records();
+  const int nstore = PairRubble::NSTORE, ncol = PairRubble::NRECORD;
+  const int n = static_cast<int>(rec.size() / nstore);
+  int count = 0;
+  for (int k = 0; k < n; ++k) {
+    const int ma = static_cast<int>(rec[k * nstore + ncol]);
+    const int mb = static_cast<int>(rec[k * nstore + ncol + 1]);
+    if ((ma & groupbit) || (mb & groupbit)) ++count;
+  }
+  if (count > nmax_local) {
+    nmax_local = MAX(count, 2 * nmax_local);
+    memory->destroy(array_local);
+    memory->create(array_local, nmax_local, ncol, "rubble/contacts:array_local");
+  }
+  int row = 0;
+  for (int k = 0; k < n; ++k) {
+    const int ma = static_cast<int>(rec[k * nstore + ncol]);
+    const int mb = static_cast<int>(rec[k * nstore + ncol + 1]);
+    if (!((ma & groupbit) || (mb & groupbit))) continue;
+    for (int c = 0; c < ncol; ++c) array_local[row][c] = rec[k * nstore + c];
+    ++row;
+  }
+  size_local_rows = count;
+}
+
+/* ---------------------------------------------------------------------- */
+
+void ComputeRubbleContacts::compute_peratom()
+{
+  invoked_peratom = update->ntimestep;
+  if (atom->nmax > nmax_atom) {
+    nmax_atom = atom->nmax;
+    memory->destroy(vector_atom);
+    memory->create(vector_atom, nmax_atom, "rubble/contacts:vector_atom");
+  }
+  FixRubbleHistory *store = pair->history();
+  const int *mask = atom->mask;
+  for (int i = 0; i < atom->nlocal; ++i)
+    vector_atom[i] = (store && (mask[i] & groupbit)) ? store->npartner[i] : 0.0;
+}
+
+/* ---------------------------------------------------------------------- */
+
+double ComputeRubbleContacts::memory_usage()
+{
+  return (double) nmax_local * size_local_cols * sizeof(double) +
+      (double) nmax_atom * sizeof(double);
+}

@@ -1,0 +1,320 @@
+/* ----------------------------------------------------------------------
+   USER-RUBBLE: contact-history store of pair_style rubble (see header).
+------------------------------------------------------------------------- */
+
+#include "fix_rubble_history.h"
+
+#include "atom.h"
+#include "comm.h"
+#include "error.h"
+#include "memory.h"
+#include "update.h"
+
+#include "rubble_contact.h"
+
+#include <cstring>
+
+using namespace LAMMPS_NS;
+using namespace FixConst;
+
+static constexpr int INITIAL_PARTNERS = 12;
+
+/* ---------------------------------------------------------------------- */
+
+FixRubbleHistory::FixRubbleHistory(LAMMPS *lmp, int narg, char **arg) :
+    Fix(lmp, narg, arg), npartner(nullptr), partner(nullptr), hist(nullptr), lastf(nullptr),
+    maxpartner(INITIAL_PARTNERS), nhist(RubbleContact::NHIST), saved_step(-1), nmax(0)
+{
+  if (narg != 3) error->all(FLERR, "Illegal fix {} command: takes no arguments", style);
+  restart_global = 1;
+  restart_peratom = 1;
+  create_attribute = 1;
+  maxexchange_dynamic = 1;
+  update_maxexchange();
+
+  grow_arrays(atom->nmax);
+  atom->add_callback(Atom::GROW);
+  atom->add_callback(Atom::RESTART);
+  for (int i = 0; i < atom->nmax; ++i) set_arrays(i);
+}
+
+/* ---------------------------------------------------------------------- */
+
+FixRubbleHistory::~FixRubbleHistory()
+{
+  atom->delete_callback(id, Atom::GROW);
+  atom->delete_callback(id, Atom::RESTART);
+  memory->destroy(npartner);
+  memory->destroy(partner);
+  memory->destroy(hist);
+  memory->destroy(lastf);
+}
+
+/* ---------------------------------------------------------------------- */
+
+int FixRubbleHistory::setmask()
+{
+  return 0;
+}
+
+/* ---------------------------------------------------------------------- */
+
+void FixRubbleHistory::update_maxexchange()
+{
+  maxexchange = 1 + maxpartner * (1 + nhist) + NSAVE;
+}
+
+/* ---------------------------------------------------------------------- */
+
+void FixRubbleHistory::grow_arrays(int nmax_new)
+{
+  memory->grow(npartner, nmax_new, "rubble/history:npartner");
+  memory->grow(partner, (bigint) nmax_new * maxpartner, "rubble/history:partner");
+  memory->grow(hist, (bigint) nmax_new * maxpartner * nhist, "rubble/history:hist");
+  memory->grow(lastf, (bigint) nmax_new * NSAVE, "rubble/history:lastf");
+  for (int i = nmax; i < nmax_new; ++i) npartner[i] = 0;
+  nmax = nmax_new;
+}
+
+/* ----------------------------------------------------------------------
+   raise the per-atom capacity, keeping every stored contact
+------------------------------------------------------------------------- */
+
+void FixRubbleHistory::grow_partners(int newmax)
+{
+  tagint *p2 = nullptr;
+  double *h2 = nullptr;
+  memory->create(p2, (bigint) nmax * newmax, "rubble/history:partner");
+  memory->create(h2, (bigint) nmax * newmax * nhist, "rubble/history:hist");
+  for (int i = 0; i < nmax; ++i) {
+    const int n = npartner[i];
+    if (n == 0) continue;
+    memcpy(p2 + (bigint) i * newmax, partner + (bigint) i * maxpartner, n * sizeof(tagint));
+    memcpy(h2 + (bigint) i * newmax * nhist, hist + (bigint) i * maxpartner * nhist,
+           (size_t) n * nhist * sizeof(double));
+  }
+  memory->destroy(partner);
+  memory->destroy(hist);
+  partner = p2;
+  hist = h2;
+  maxpartner = newmax;
+  update_maxexchange();
+}
+
+/* ---------------------------------------------------------------------- */
+
+double *FixRubbleHistory::find_or_add(int i, tagint t, bool &fresh)
+{
+  double *h = find(i, t);
+  fresh = (h == nullptr);
+  if (h) return h;
+  if (npartner[i] == maxpartner) grow_partners(maxpartner + maxpartner / 2 + 4);
+  const int k = npartner[i]++;
+  partner[(bigint) i * maxpartner + k] = t;
+  h = hist + ((bigint) i * maxpartner + k) * nhist;
+  for (int s = 0; s < nhist; ++s) h[s] = 0.0;
+  return h;
+}
+
+/* ---------------------------------------------------------------------- */
+
+void FixRubbleHistory::remove(int i, tagint t)
+{
+  const int n = npartner[i];
+  tagint *p = partner + (bigint) i * maxpartner;
+  for (int k = 0; k < n; ++k) {
+    if (p[k] != t) continue;
+    const int last = n - 1;
+    if (k != last) {
+      p[k] = p[last];
+      memcpy(hist + ((bigint) i * maxpartner + k) * nhist,
+             hist + ((bigint) i * maxpartner + last) * nhist, nhist * sizeof(double));
+    }
+    npartner[i] = last;
+    return;
+  }
+}
+
+/* ---------------------------------------------------------------------- */
+
+void FixRubbleHistory::clear_all()
+{
+  for (int i = 0; i < nmax; ++i) npartner[i] = 0;
+  saved_step = -1;
+}
+
+/* ---------------------------------------------------------------------- */
+
+void FixRubbleHistory::save_forces(int nlocal, double **f, double **torque, double **x,
+                                   bigint step)
+{
+  for (int i = 0; i < nlocal; ++i) {
+    double *s = lastf + (bigint) i * NSAVE;
+    s[0] = f[i][0];
+    s[1] = f[i][1];
+    s[2] = f[i][2];
+    s[3] = torque[i][0];
+    s[4] = torque[i][1];
+    s[5] = torque[i][2];
+    s[6] = x[i][0];
+    s[7] = x[i][1];
+    s[8] = x[i][2];
+  }
+  saved_step = step;
+}
+
+/* ---------------------------------------------------------------------- */
+
+bool FixRubbleHistory::saved_forces_match(int nlocal, double **x, bigint step) const
+{
+  if (saved_step != step) return false;
+  for (int i = 0; i < nlocal; ++i) {
+    const double *s = lastf + (bigint) i * NSAVE;
+    if (s[6] != x[i][0] || s[7] != x[i][1] || s[8] != x[i][2]) return false;
+  }
+  return true;
+}
+
+/* ---------------------------------------------------------------------- */
+
+void FixRubbleHistory::restore_forces(int nlocal, double **f, double **torque) const
+{
+  for (int i = 0; i < nlocal; ++i) {
+    const double *s = lastf + (bigint) i * NSAVE;
+    f[i][0] += s[0];
+    f[i][1] += s[1];
+    f[i][2] += s[2];
+    torque[i][0] += s[3];
+    torque[i][1] += s[4];
+    torque[i][2] += s[5];
+  }
+}
+
+/* ---------------------------------------------------------------------- */
+
+void FixRubbleHistory::copy_arrays(int i, int j, int /*delflag*/)
+{
+  const int n = npartner[i];
+  npartner[j] = n;
+  memcpy(partner + (bigint) j * maxpartner, partner + (bigint) i * maxpartner,
+         n * sizeof(tagint));
+  memcpy(hist + (bigint) j * maxpartner * nhist, hist + (bigint) i * maxpartner * nhist,
+         (size_t) n * nhist * sizeof(double));
+  memcpy(lastf + (bigint) j * NSAVE, lastf + (bigint) i * NSAVE, NSAVE * sizeof(double));
+}
+
+/* ---------------------------------------------------------------------- */
+
+void FixRubbleHistory::set_arrays(int i)
+{
+  npartner[i] = 0;
+  double *s = lastf + (bigint) i * NSAVE;
+  for (int k = 0; k < NSAVE; ++k) s[k] = 0.0;
+}
+
+/* ---------------------------------------------------------------------- */
+
+int FixRubbleHistory::pack_exchange(int i, double *buf)
+{
+  const int n = npartner[i];
+  int m = 0;
+  buf[m++] = n;
+  const tagint *p = partner + (bigint) i * maxpartner;
+  const double *h = hist + (bigint) i * maxpartner * nhist;
+  for (int k = 0; k < n; ++k) {
+    buf[m++] = ubuf(p[k]).d;
+    for (int s = 0; s < nhist; ++s) buf[m++] = h[k * nhist + s];
+  }
+  const double *sv = lastf + (bigint) i * NSAVE;
+  for (int k = 0; k < NSAVE; ++k) buf[m++] = sv[k];
+  return m;
+}
+
+/* ---------------------------------------------------------------------- */
+
+int FixRubbleHistory::unpack_exchange(int nlocal, double *buf)
+{
+  int m = 0;
+  const int n = static_cast<int>(buf[m++]);
+  if (n > maxpartner) grow_partners(n + 4);
+  npartner[nlocal] = n;
+  tagint *p = partner + (bigint) nlocal * maxpartner;
+  double *h = hist + (bigint) nlocal * maxpartner * nhist;
+  for (int k = 0; k < n; ++k) {
+    p[k] = (tagint) ubuf(buf[m++]).i;
+    for (int s = 0; s < nhist; ++s) h[k * nhist + s] = buf[m++];
+  }
+  double *sv = lastf + (bigint) nlocal * NSAVE;
+  for (int k = 0; k < NSAVE; ++k) sv[k] = buf[m++];
+  return m;
+}
+
+/* ---------------------------------------------------------------------- */
+
+int FixRubbleHistory::pack_restart(int i, double *buf)
+{
+  // buf[0] is the total size, as the restart machinery requires
+  const int m = pack_exchange(i, buf + 1) + 1;
+  buf[0] = m;
+  return m;
+}
+
+/* ---------------------------------------------------------------------- */
+
+void FixRubbleHistory::unpack_restart(int nlocal, int nth)
+{
+  double **extra = atom->extra;
+  int m = 0;
+  for (int k = 0; k < nth; ++k) m += static_cast<int>(extra[nlocal][m]);
+  m++;
+  unpack_exchange(nlocal, &extra[nlocal][m]);
+}
+
+/* ---------------------------------------------------------------------- */
+
+int FixRubbleHistory::size_restart(int i)
+{
+  return 2 + npartner[i] * (1 + nhist) + NSAVE;
+}
+
+/* ---------------------------------------------------------------------- */
+
+int FixRubbleHistory::maxsize_restart()
+{
+  // local maximum; write_restart reduces it over processors itself
+  int nmx = 0;
+  for (int i = 0; i < atom->nlocal; ++i) nmx = MAX(nmx, npartner[i]);
+  return 2 + nmx * (1 + nhist) + NSAVE;
+}
+
+/* ----------------------------------------------------------------------
+   global state: the timestep of the saved forces
+------------------------------------------------------------------------- */
+
+void FixRubbleHistory::write_restart(FILE *fp)
+{
+  if (comm->me == 0) {
+    double list[2] = {2.0, (double) saved_step};
+    int size = 2 * sizeof(double);
+    fwrite(&size, sizeof(int), 1, fp);
+    fwrite(list, sizeof(double), 2, fp);
+  }
+}
+
+/* ---------------------------------------------------------------------- */
+
+void FixRubbleHistory::restart(char *buf)
+{
+  auto *list = reinterpret_cast<double *>(buf);
+  saved_step = static_cast<bigint>(list[1]);
+}
+
+/* ---------------------------------------------------------------------- */
+
+double FixRubbleHistory::memory_usage()
+{
+  double bytes = (double) nmax * sizeof(int);
+  bytes += (double) nmax * maxpartner * (sizeof(tagint) + nhist * sizeof(double));
+  bytes += (double) nmax * NSAVE * sizeof(double);
+  return bytes;
+}

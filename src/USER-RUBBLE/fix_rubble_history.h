@@ -1,0 +1,78 @@
+/* -*- c++ -*- ----------------------------------------------------------
+   USER-RUBBLE: contact-history store of pair_style rubble.
+
+   Created by pair rubble itself (ID RUBBLE_HISTORY); not meant to be issued by users.
+   Every atom carries, for each partner it touches, the partner's global id and the contact's
+   springs (RubbleContact::NHIST doubles, in the orientation of the smaller id). Both atoms of a
+   contact keep the same copy, so the history travels with the atoms between processors (pack/
+   unpack_exchange), follows atom sorting (copy_arrays) and is written to restart files, without
+   any reverse communication: with newton_pair off each processor that sees a contact updates the
+   copies of its own atoms, identically, since the contact is always evaluated from the smaller id.
+
+   The store also keeps each atom's last pair force and torque with the position they were
+   computed at, so that the setup of a continued or restarted run reproduces the force of the
+   step before it instead of recomputing it from full-step velocities (bit-exact continuation).
+------------------------------------------------------------------------- */
+
+#ifndef LMP_FIX_RUBBLE_HISTORY_H
+#define LMP_FIX_RUBBLE_HISTORY_H
+
+#include "fix.h"
+
+namespace LAMMPS_NS {
+
+class FixRubbleHistory : public Fix {
+ public:
+  FixRubbleHistory(class LAMMPS *, int, char **);
+  ~FixRubbleHistory() override;
+  int setmask() override;
+
+  void grow_arrays(int) override;
+  void copy_arrays(int, int, int) override;
+  void set_arrays(int) override;
+  int pack_exchange(int, double *) override;
+  int unpack_exchange(int, double *) override;
+  int pack_restart(int, double *) override;
+  void unpack_restart(int, int) override;
+  int size_restart(int) override;
+  int maxsize_restart() override;
+  void write_restart(FILE *) override;
+  void restart(char *) override;
+  double memory_usage() override;
+
+  // ---- interface used by pair rubble
+  // History of atom i's contact with partner tag `t`, or nullptr.
+  double *find(int i, tagint t)
+  {
+    const int n = npartner[i];
+    const tagint *p = partner + (bigint) i * maxpartner;
+    for (int k = 0; k < n; ++k)
+      if (p[k] == t) return hist + ((bigint) i * maxpartner + k) * nhist;
+    return nullptr;
+  }
+  // Find or create (zeroed) the entry; `fresh` tells whether it was created.
+  double *find_or_add(int i, tagint t, bool &fresh);
+  void remove(int i, tagint t);
+  void save_forces(int nlocal, double **f, double **torque, double **x, bigint step);
+  bool saved_forces_match(int nlocal, double **x, bigint step) const;
+  void restore_forces(int nlocal, double **f, double **torque) const;
+  void clear_all();
+
+  int *npartner;        // contacts per atom
+  tagint *partner;      // [atom * maxpartner + k]: partner global id
+  double *hist;         // [(atom * maxpartner + k) * nhist + slot]
+  double *lastf;        // [atom * NSAVE]: pair force (3), torque (3), position (3)
+  int maxpartner;       // capacity per atom (grows on demand)
+  int nhist;
+  bigint saved_step;    // timestep of the saved forces, -1 if none
+
+ private:
+  static constexpr int NSAVE = 9;
+  int nmax;
+  void grow_partners(int newmax);
+  void update_maxexchange();
+};
+
+}    // namespace LAMMPS_NS
+
+#endif

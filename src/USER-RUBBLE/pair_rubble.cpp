@@ -1,0 +1,624 @@
+/* ----------------------------------------------------------------------
+   USER-RUBBLE: pair_style rubble (see pair_rubble.h and docs/pair_rubble.md).
+------------------------------------------------------------------------- */
+
+#include "pair_rubble.h"
+
+#include "atom.h"
+#include "comm.h"
+#include "compute.h"
+#include "error.h"
+#include "fix_rubble_history.h"
+#include "force.h"
+#include "memory.h"
+#include "modify.h"
+#include "neigh_list.h"
+#include "neighbor.h"
+#include "update.h"
+#include "utils.h"
+
+#include <cmath>
+#include <cstring>
+
+using namespace LAMMPS_NS;
+using namespace RubbleContact;
+
+static const char HISTORY_ID[] = "RUBBLE_HISTORY";
+
+/* ---------------------------------------------------------------------- */
+
+PairRubble::PairRubble(LAMMPS *lmp) :
+    Pair(lmp), params(nullptr), maxrad(nullptr), minmass(nullptr), tau_min(0.0), tau_kn(0.0),
+    overlap_warn(0.03), overlap_stop(0.10), dt_warn_steps(30.0), dt_stop_steps(10.0),
+    check_every(1), overlap_warned(0), fix_history(nullptr),
+    records_at(-1)
+{
+  single_enable = 0;          // forces depend on contact history
+  restartinfo = 1;
+  finitecutflag = 1;          // the cutoff is set by the atoms' radii
+  no_virial_fdotr_compute = 1;    // torques and history: tally per contact
+  centroidstressflag = CENTROID_SAME;
+  born_matrix_enable = 0;
+}
+
+/* ---------------------------------------------------------------------- */
+
+PairRubble::~PairRubble()
+{
+  if (copymode) return;
+  if (allocated) {
+    memory->destroy(setflag);
+    memory->destroy(cutsq);
+    memory->destroy(params);
+    delete[] maxrad;
+    delete[] minmass;
+  }
+  if (modify && modify->get_fix_by_id(HISTORY_ID)) modify->delete_fix(HISTORY_ID);
+}
+
+/* ---------------------------------------------------------------------- */
+
+void PairRubble::allocate()
+{
+  allocated = 1;
+  const int n = atom->ntypes + 1;
+  memory->create(setflag, n, n, "pair:setflag");
+  memory->create(cutsq, n, n, "pair:cutsq");
+  memory->create(params, n, n, "pair:params");
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) setflag[i][j] = 0;
+  maxrad = new double[n];
+  minmass = new double[n];
+}
+
+/* ----------------------------------------------------------------------
+   pair_style rubble [overlap_warn f] [overlap_stop f] [dt_warn n] [dt_stop n] [check_every n]
+------------------------------------------------------------------------- */
+
+void PairRubble::settings(int narg, char **arg)
+{
+  int iarg = 0;
+  while (iarg < narg) {
+    const std::string key = arg[iarg];
+    if (iarg + 2 > narg) error->all(FLERR, "pair_style rubble: keyword {} needs a value", key);
+    if (key == "overlap_warn") {
+      overlap_warn = utils::numeric(FLERR, arg[iarg + 1], false, lmp);
+      if (overlap_warn <= 0.0)
+        error->all(FLERR, "pair_style rubble: overlap_warn must be > 0, got {}", arg[iarg + 1]);
+    } else if (key == "overlap_stop") {
+      overlap_stop = utils::numeric(FLERR, arg[iarg + 1], false, lmp);
+      if (overlap_stop <= 0.0)
+        error->all(FLERR, "pair_style rubble: overlap_stop must be > 0, got {}", arg[iarg + 1]);
+    } else if (key == "dt_warn") {
+      dt_warn_steps = utils::numeric(FLERR, arg[iarg + 1], false, lmp);
+      if (dt_warn_steps < 0.0)
+        error->all(FLERR, "pair_style rubble: dt_warn must be >= 0, got {}", arg[iarg + 1]);
+    } else if (key == "dt_stop") {
+      dt_stop_steps = utils::numeric(FLERR, arg[iarg + 1], false, lmp);
+      if (dt_stop_steps < 0.0)
+        error->all(FLERR, "pair_style rubble: dt_stop must be >= 0, got {}", arg[iarg + 1]);
+    } else if (key == "check_every") {
+      check_every = utils::inumeric(FLERR, arg[iarg + 1], false, lmp);
+      if (check_every < 1)
+        error->all(FLERR, "pair_style rubble: check_every must be >= 1, got {}", arg[iarg + 1]);
+    } else {
+      error->all(FLERR,
+                 "pair_style rubble: unknown keyword {} (expected overlap_warn, overlap_stop, "
+                 "dt_warn, dt_stop or check_every)",
+                 key);
+    }
+    iarg += 2;
+  }
+  if (overlap_warn > overlap_stop)
+    error->all(FLERR, "pair_style rubble: overlap_warn ({}) must not exceed overlap_stop ({})",
+               overlap_warn, overlap_stop);
+}
+
+/* ----------------------------------------------------------------------
+   pair_coeff I J kn V mu_s V beta V c V [ks V | ks_ratio V] [eps_n V] [eps_s V]
+              [mu_r V] [mu_t V]
+------------------------------------------------------------------------- */
+
+void PairRubble::coeff(int narg, char **arg)
+{
+  if (narg < 2) error->all(FLERR, "pair_coeff rubble: expected I J followed by keyword/value pairs");
+  if (!allocated) allocate();
+
+  int ilo, ihi, jlo, jhi;
+  utils::bounds(FLERR, arg[0], 1, atom->ntypes, ilo, ihi, error);
+  utils::bounds(FLERR, arg[1], 1, atom->ntypes, jlo, jhi, error);
+
+  Params p{};
+  p.eps_n = 0.55;
+  p.eps_s = 0.55;
+  p.mu_r = 1.3;
+  p.mu_t = 1.05;
+  double ks = -1.0, ks_ratio = 2.0 / 7.0;
+  bool have_kn = false, have_mu = false, have_beta = false, have_c = false;
+
+  for (int iarg = 2; iarg < narg; iarg += 2) {
+    const std::string key = arg[iarg];
+    if (iarg + 2 > narg) error->all(FLERR, "pair_coeff rubble: keyword {} needs a value", key);
+    const double val = utils::numeric(FLERR, arg[iarg + 1], false, lmp);
+    if (key == "kn") {
+      if (!(val > 0.0)) error->all(FLERR, "pair_coeff rubble: kn must be > 0, got {}", val);
+      p.kn = val;
+      have_kn = true;
+    } else if (key == "mu_s") {
+      if (val < 0.0) error->all(FLERR, "pair_coeff rubble: mu_s must be >= 0, got {}", val);
+      p.mu_s = val;
+      have_mu = true;
+    } else if (key == "beta") {
+      if (val < 0.0 || val > 1.0)
+        error->all(FLERR,
+                   "pair_coeff rubble: beta must be in (0, 1] (or 0 to switch rolling, twisting "
+                   "and cohesion off), got {}",
+                   val);
+      p.beta = val;
+      have_beta = true;
+    } else if (key == "c") {
+      if (val < 0.0) error->all(FLERR, "pair_coeff rubble: cohesion c must be >= 0, got {}", val);
+      p.coh = val;
+      have_c = true;
+    } else if (key == "ks") {
+      if (!(val > 0.0)) error->all(FLERR, "pair_coeff rubble: ks must be > 0, got {}", val);
+      ks = val;
+    } else if (key == "ks_ratio") {
+      if (!(val > 0.0)) error->all(FLERR, "pair_coeff rubble: ks_ratio must be > 0, got {}", val);
+      ks_ratio = val;
+    } else if (key == "eps_n") {
+      if (!(val > 0.0) || val > 1.0)
+        error->all(FLERR, "pair_coeff rubble: eps_n must be in (0, 1], got {}", val);
+      p.eps_n = val;
+    } else if (key == "eps_s") {
+      if (!(val > 0.0) || val > 1.0)
+        error->all(FLERR, "pair_coeff rubble: eps_s must be in (0, 1], got {}", val);
+      p.eps_s = val;
+    } else if (key == "mu_r") {
+      if (val < 0.0) error->all(FLERR, "pair_coeff rubble: mu_r must be >= 0, got {}", val);
+      p.mu_r = val;
+    } else if (key == "mu_t") {
+      if (val < 0.0) error->all(FLERR, "pair_coeff rubble: mu_t must be >= 0, got {}", val);
+      p.mu_t = val;
+    } else {
+      error->all(FLERR,
+                 "pair_coeff rubble: unknown keyword {} (expected kn, mu_s, beta, c, ks, "
+                 "ks_ratio, eps_n, eps_s, mu_r or mu_t)",
+                 key);
+    }
+  }
+  if (!have_kn) error->all(FLERR, "pair_coeff rubble: missing required keyword kn");
+  if (!have_mu) error->all(FLERR, "pair_coeff rubble: missing required keyword mu_s");
+  if (!have_beta) error->all(FLERR, "pair_coeff rubble: missing required keyword beta");
+  if (!have_c) error->all(FLERR, "pair_coeff rubble: missing required keyword c");
+  if (p.coh > 0.0 && p.beta == 0.0)
+    error->all(FLERR,
+               "pair_coeff rubble: cohesion c = {} needs beta > 0 (it acts over the area "
+               "4 (beta R)^2)",
+               p.coh);
+  p.ks = (ks > 0.0) ? ks : ks_ratio * p.kn;
+  p.derive();
+
+  int count = 0;
+  for (int i = ilo; i <= ihi; ++i)
+    for (int j = MAX(jlo, i); j <= jhi; ++j) {
+      set_params(i, j, p);
+      setflag[i][j] = 1;
+      ++count;
+    }
+  if (count == 0) error->all(FLERR, "pair_coeff rubble: no type pairs match {} {}", arg[0], arg[1]);
+}
+
+/* ---------------------------------------------------------------------- */
+
+void PairRubble::set_params(int i, int j, const Params &p)
+{
+  params[i][j] = p;
+  params[j][i] = p;
+}
+
+/* ---------------------------------------------------------------------- */
+
+void PairRubble::init_style()
+{
+  if (!atom->radius_flag || !atom->rmass_flag || !atom->omega_flag || !atom->torque_flag)
+    error->all(FLERR,
+               "pair_style rubble requires atom attributes radius, rmass, omega and torque "
+               "(use atom_style sphere)");
+  if (!comm->ghost_velocity)
+    error->all(FLERR,
+               "pair_style rubble needs velocities of ghost atoms: add `comm_modify vel yes`");
+  if (force->newton_pair)
+    error->all(FLERR,
+               "pair_style rubble requires newton_pair off (`newton off` or `newton on off`): "
+               "each atom of a contact keeps the contact's history, which needs no reverse "
+               "communication");
+  if (force->pair != this)
+    error->all(FLERR, "pair_style rubble cannot be a sub-style of pair hybrid");
+
+  neighbor->add_request(this, NeighConst::REQ_SIZE);
+  contacts_computes.clear();    // computes register again in their init()
+  overlap_warned = 0;
+
+  fix_history = dynamic_cast<FixRubbleHistory *>(modify->get_fix_by_id(HISTORY_ID));
+  if (!fix_history)
+    fix_history = dynamic_cast<FixRubbleHistory *>(
+        modify->add_fix(std::string(HISTORY_ID) + " all rubble/history"));
+  if (!fix_history) error->all(FLERR, "pair_style rubble: could not create its history fix");
+
+  // Largest radius and smallest mass of each type: the first sets the neighbour cutoff, the
+  // second the collision time of the lightest contact.
+  const int nt = atom->ntypes;
+  std::vector<double> rloc(nt + 1, 0.0), mloc(nt + 1, HUGE_VAL);
+  int bad = 0;
+  for (int i = 0; i < atom->nlocal; ++i) {
+    const int t = atom->type[i];
+    if (!(atom->radius[i] > 0.0) || !(atom->rmass[i] > 0.0)) bad = 1;
+    rloc[t] = MAX(rloc[t], atom->radius[i]);
+    mloc[t] = MIN(mloc[t], atom->rmass[i]);
+  }
+  int anybad = 0;
+  MPI_Allreduce(&bad, &anybad, 1, MPI_INT, MPI_MAX, world);
+  if (anybad)
+    error->all(FLERR,
+               "pair_style rubble: every atom needs radius > 0 and mass > 0 (check `set ... "
+               "diameter` and `set ... density`)");
+  MPI_Allreduce(rloc.data(), maxrad, nt + 1, MPI_DOUBLE, MPI_MAX, world);
+  MPI_Allreduce(mloc.data(), minmass, nt + 1, MPI_DOUBLE, MPI_MIN, world);
+}
+
+/* ---------------------------------------------------------------------- */
+
+double PairRubble::init_one(int i, int j)
+{
+  if (!setflag[i][j]) {
+    // Mixing: stiffnesses as springs in series of the two materials (harmonic mean),
+    // dimensionless coefficients and cohesion as geometric means.
+    const Params &a = params[i][i], &b = params[j][j];
+    Params p{};
+    p.kn = 2.0 * a.kn * b.kn / (a.kn + b.kn);
+    p.ks = 2.0 * a.ks * b.ks / (a.ks + b.ks);
+    p.mu_s = std::sqrt(a.mu_s * b.mu_s);
+    p.beta = std::sqrt(a.beta * b.beta);
+    p.coh = std::sqrt(a.coh * b.coh);
+    p.eps_n = std::sqrt(a.eps_n * b.eps_n);
+    p.eps_s = std::sqrt(a.eps_s * b.eps_s);
+    p.mu_r = std::sqrt(a.mu_r * b.mu_r);
+    p.mu_t = std::sqrt(a.mu_t * b.mu_t);
+    p.derive();
+    set_params(i, j, p);
+  }
+
+  // Time-step check on the stiffest, lightest contact of this type pair.
+  if (minmass[i] < HUGE_VAL && minmass[j] < HUGE_VAL) {
+    const Params &p = params[i][j];
+    const double mstar = minmass[i] * minmass[j] / (minmass[i] + minmass[j]);
+    const double tau = collision_time(mstar, p.kn, p.eps_n);
+    if (i == 1 && j == 1) tau_min = 0.0;
+    if (tau_min == 0.0 || tau < tau_min) {
+      tau_min = tau;
+      tau_kn = p.kn;
+    }
+    if (i == atom->ntypes && j == atom->ntypes) {
+      const double dt = update->dt;
+      const double steps = tau_min / dt;
+      if (steps < dt_stop_steps)
+        error->all(FLERR,
+                   "pair_style rubble: timestep {:.4g} s resolves the collision time tau = "
+                   "{:.4g} s of the stiffest, lightest contact with only {:.3g} steps (dt_stop "
+                   "{:.3g}); use dt <= {:.4g} s (tau/50) or soften k_N",
+                   dt, tau_min, steps, dt_stop_steps, tau_min / 50.0);
+      if (steps < dt_warn_steps && comm->me == 0)
+        error->warning(FLERR,
+                       "pair_style rubble: timestep {:.4g} s gives only {:.3g} steps per "
+                       "collision time tau = {:.4g} s; restitution and overlaps are accurate "
+                       "at dt <= {:.4g} s (tau/50)",
+                       dt, steps, tau_min, tau_min / 50.0);
+    }
+  }
+  return maxrad[i] + maxrad[j];
+}
+
+/* ---------------------------------------------------------------------- */
+
+void PairRubble::compute(int eflag, int vflag)
+{
+  ev_init(eflag, vflag);
+
+  double **x = atom->x;
+  double **v = atom->v;
+  double **f = atom->f;
+  double **omega = atom->omega;
+  double **torque = atom->torque;
+  const double *radius = atom->radius;
+  const double *rmass = atom->rmass;
+  const int *type = atom->type;
+  const tagint *tag = atom->tag;
+  const int nlocal = atom->nlocal;
+  const bigint step = update->ntimestep;
+  const double dt = update->dt;
+  FixRubbleHistory *store = fix_history;
+
+  // During the setup of a run the springs are not advanced (the step they belong to is over).
+  // If the atoms still sit where the last forces were computed (a continued or restarted run),
+  // those forces are reused, so that the run continues exactly as if it had not stopped.
+  const bool setup = update->setupflag != 0;
+  const bool advance = !setup;
+  bool reuse = false;
+  if (setup) {
+    int mine = store->saved_forces_match(nlocal, x, step) ? 1 : 0, all = 0;
+    MPI_Allreduce(&mine, &all, 1, MPI_INT, MPI_MIN, world);
+    reuse = all != 0;
+  }
+  const bool apply = !reuse;
+
+  bool record = false;
+  for (auto *c : contacts_computes) record = record || setup || c->matchstep(step);
+  if (record) records.clear();
+
+  double maxratio = 0.0, kn_needed = 0.0;
+  int nonfinite = 0;
+
+  const int inum = list->inum;
+  const int *ilist = list->ilist;
+  const int *numneigh = list->numneigh;
+  int **firstneigh = list->firstneigh;
+
+  for (int ii = 0; ii < inum; ++ii) {
+    const int i = ilist[ii];
+    const double xi = x[i][0], yi = x[i][1], zi = x[i][2];
+    const double ri = radius[i];
+    const int itype = type[i];
+    const int *jlist = firstneigh[i];
+    const int jnum = numneigh[i];
+
+    for (int jj = 0; jj < jnum; ++jj) {
+      const int j = jlist[jj] & NEIGHMASK;
+      const double delx = xi - x[j][0];
+      const double dely = yi - x[j][1];
+      const double delz = zi - x[j][2];
+      const double rsq = delx * delx + dely * dely + delz * delz;
+      const double radsum = ri + radius[j];
+
+      if (rsq >= radsum * radsum) {
+        // Not touching: a contact that existed has just ended; erase its history.
+        if (store->npartner[i]) {
+          store->remove(i, tag[j]);
+          if (j < nlocal) store->remove(j, tag[i]);
+        }
+        continue;
+      }
+      if (tag[i] == tag[j])
+        error->one(FLERR, "pair_style rubble: atom {} touches its own periodic image", tag[i]);
+
+      // Evaluate from the smaller id, so that every processor computes it identically.
+      const bool i_first = tag[i] < tag[j];
+      const int a = i_first ? i : j;
+      const int b = i_first ? j : i;
+      const Params &p = params[itype][type[j]];
+
+      Geometry g;
+      contact_geometry(x[a], x[b], radius[a], radius[b], rmass[a], rmass[b], g);
+
+      bool fresh = false;
+      store->find_or_add(i, tag[j], fresh);
+      if (j < nlocal) store->find_or_add(j, tag[i], fresh);
+      double *hi = store->find(i, tag[j]);    // after both lookups: storage may have grown
+      double h[NHIST];
+      for (int s = 0; s < NHIST; ++s) h[s] = hi[s];
+
+      Result r;
+      evaluate_contact(p, g, v[a], v[b], omega[a], omega[b], dt, advance, h, r);
+
+      if (advance) {
+        for (int s = 0; s < NHIST; ++s) hi[s] = h[s];
+        if (j < nlocal) {
+          double *hj = store->find(j, tag[i]);
+          for (int s = 0; s < NHIST; ++s) hj[s] = h[s];
+        }
+      }
+
+      // force on i: +F if i is a, -F otherwise
+      const double sgn = i_first ? 1.0 : -1.0;
+      const double fx = sgn * r.f[0], fy = sgn * r.f[1], fz = sgn * r.f[2];
+      if (apply) {
+        const double *ti = i_first ? r.ta : r.tb;
+        const double *tj = i_first ? r.tb : r.ta;
+        f[i][0] += fx;
+        f[i][1] += fy;
+        f[i][2] += fz;
+        torque[i][0] += ti[0];
+        torque[i][1] += ti[1];
+        torque[i][2] += ti[2];
+        if (j < nlocal) {
+          f[j][0] -= fx;
+          f[j][1] -= fy;
+          f[j][2] -= fz;
+          torque[j][0] += tj[0];
+          torque[j][1] += tj[1];
+          torque[j][2] += tj[2];
+        }
+      }
+
+      const double ratio = g.delta / MIN(ri, radius[j]);
+      if (ratio > maxratio) {
+        maxratio = ratio;
+        kn_needed = p.kn * ratio / 0.01;
+      }
+      if (!std::isfinite(fx + fy + fz + r.ta[0] + r.ta[1] + r.ta[2])) nonfinite = 1;
+
+      if (evflag) ev_tally_xyz(i, j, nlocal, 0, r.energy, 0.0, fx, fy, fz, delx, dely, delz);
+
+      if (record && (j < nlocal || tag[i] < tag[j])) {
+        const double cp[3] = {x[a][0] + g.la * g.n[0], x[a][1] + g.la * g.n[1],
+                              x[a][2] + g.la * g.n[2]};
+        const double rec[NSTORE] = {(double) tag[a],
+                                     (double) tag[b],
+                                     cp[0],
+                                     cp[1],
+                                     cp[2],
+                                     g.n[0],
+                                     g.n[1],
+                                     g.n[2],
+                                     g.delta,
+                                     r.fn,
+                                     r.fn_total,
+                                     r.ft[0],
+                                     r.ft[1],
+                                     r.ft[2],
+                                     r.mr[0],
+                                     r.mr[1],
+                                     r.mr[2],
+                                     r.mt[0],
+                                     r.mt[1],
+                                     r.mt[2],
+                                     r.area,
+                                     r.area > 0.0 ? r.fn_total / r.area : 0.0,
+                                     (r.flags & CAP_SLIDE) ? 1.0 : 0.0,
+                                     (r.flags & CAP_ROLL) ? 1.0 : 0.0,
+                                     (r.flags & CAP_TWIST) ? 1.0 : 0.0,
+                                     r.f[0],
+                                     r.f[1],
+                                     r.f[2],
+                                     (double) atom->mask[a],
+                                     (double) atom->mask[b]};
+        records.insert(records.end(), rec, rec + NSTORE);
+      }
+    }
+  }
+
+  if (reuse) store->restore_forces(nlocal, f, torque);
+  store->save_forces(nlocal, f, torque, x, step);
+  if (record) records_at = step;
+
+  if (setup || step % check_every == 0) check_run_state(maxratio, kn_needed, nonfinite);
+}
+
+/* ----------------------------------------------------------------------
+   collective checks: non-finite forces, overlaps against the warning and stop limits
+------------------------------------------------------------------------- */
+
+void PairRubble::check_run_state(double maxratio, double kn_needed, int nonfinite)
+{
+  double in[3] = {maxratio, kn_needed, (double) nonfinite}, out[3];
+  MPI_Allreduce(in, out, 3, MPI_DOUBLE, MPI_MAX, world);
+  const bigint step = update->ntimestep;
+  const double dt_for_kn = (tau_kn > 0.0 && out[1] > 0.0)
+      ? tau_min / 50.0 * std::sqrt(tau_kn / out[1])
+      : 0.0;
+  if (out[2] > 0.0)
+    error->all(FLERR,
+               "pair_style rubble: non-finite contact force at step {}: the run has blown up. "
+               "The time step {:.4g} s is likely too large for the contacts (tau = {:.4g} s; "
+               "use dt <= {:.4g} s = tau/50) or the start overlaps too much",
+               step, update->dt, tau_min, tau_min / 50.0);
+  if (out[0] > overlap_stop)
+    error->all(FLERR,
+               "pair_style rubble: overlap reached {:.3g}% of the smaller radius at step {}, "
+               "above the stop limit {:.3g}% (pair_style rubble overlap_stop). Stiffen the "
+               "contacts: k_N = {:.4g} N/m keeps overlaps near 1%, with dt <= {:.4g} s",
+               100.0 * out[0], step, 100.0 * overlap_stop, out[1], dt_for_kn);
+  if (out[0] > overlap_warn && !overlap_warned) {
+    overlap_warned = 1;
+    if (comm->me == 0)
+      error->warning(FLERR,
+                     "pair_style rubble: overlap reached {:.3g}% of the smaller radius at step "
+                     "{} (warning limit {:.3g}%); k_N = {:.4g} N/m would keep it near 1% (with "
+                     "dt <= {:.4g} s)",
+                     100.0 * out[0], step, 100.0 * overlap_warn, out[1], dt_for_kn);
+  }
+}
+
+/* ---------------------------------------------------------------------- */
+
+void PairRubble::write_restart_settings(FILE *fp)
+{
+  const double s[4] = {overlap_warn, overlap_stop, dt_warn_steps, dt_stop_steps};
+  fwrite(s, sizeof(double), 4, fp);
+  fwrite(&check_every, sizeof(int), 1, fp);
+}
+
+/* ---------------------------------------------------------------------- */
+
+void PairRubble::read_restart_settings(FILE *fp)
+{
+  double s[4];
+  if (comm->me == 0) {
+    utils::sfread(FLERR, s, sizeof(double), 4, fp, nullptr, error);
+    utils::sfread(FLERR, &check_every, sizeof(int), 1, fp, nullptr, error);
+  }
+  MPI_Bcast(s, 4, MPI_DOUBLE, 0, world);
+  MPI_Bcast(&check_every, 1, MPI_INT, 0, world);
+  overlap_warn = s[0];
+  overlap_stop = s[1];
+  dt_warn_steps = s[2];
+  dt_stop_steps = s[3];
+}
+
+/* ---------------------------------------------------------------------- */
+
+static constexpr int NPARAM = 9;
+
+void PairRubble::write_restart(FILE *fp)
+{
+  write_restart_settings(fp);
+  for (int i = 1; i <= atom->ntypes; ++i)
+    for (int j = i; j <= atom->ntypes; ++j) {
+      fwrite(&setflag[i][j], sizeof(int), 1, fp);
+      if (setflag[i][j]) {
+        const Params &p = params[i][j];
+        const double v[NPARAM] = {p.kn, p.ks, p.mu_s, p.beta, p.coh,
+                                  p.eps_n, p.eps_s, p.mu_r, p.mu_t};
+        fwrite(v, sizeof(double), NPARAM, fp);
+      }
+    }
+}
+
+/* ---------------------------------------------------------------------- */
+
+void PairRubble::read_restart(FILE *fp)
+{
+  read_restart_settings(fp);
+  allocate();
+  const int me = comm->me;
+  for (int i = 1; i <= atom->ntypes; ++i)
+    for (int j = i; j <= atom->ntypes; ++j) {
+      if (me == 0) utils::sfread(FLERR, &setflag[i][j], sizeof(int), 1, fp, nullptr, error);
+      MPI_Bcast(&setflag[i][j], 1, MPI_INT, 0, world);
+      if (setflag[i][j]) {
+        double v[NPARAM];
+        if (me == 0) utils::sfread(FLERR, v, sizeof(double), NPARAM, fp, nullptr, error);
+        MPI_Bcast(v, NPARAM, MPI_DOUBLE, 0, world);
+        Params p{};
+        p.kn = v[0];
+        p.ks = v[1];
+        p.mu_s = v[2];
+        p.beta = v[3];
+        p.coh = v[4];
+        p.eps_n = v[5];
+        p.eps_s = v[6];
+        p.mu_r = v[7];
+        p.mu_t = v[8];
+        p.derive();
+        set_params(i, j, p);
+      }
+    }
+}
+
+/* ----------------------------------------------------------------------
+   named per-type-pair coefficients, for fixes that reuse the normal law (walls)
+------------------------------------------------------------------------- */
+
+void *PairRubble::extract(const char *name, int &dim)
+{
+  dim = 0;
+  if (strcmp(name, "tau_min") == 0) return (void *) &tau_min;
+  return nullptr;
+}
+
+/* ---------------------------------------------------------------------- */
+
+double PairRubble::memory_usage()
+{
+  return (double) records.capacity() * sizeof(double);
+}

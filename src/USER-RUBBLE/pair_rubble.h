@@ -1,0 +1,79 @@
+/* -*- c++ -*- ----------------------------------------------------------
+   USER-RUBBLE: pair_style rubble, the contact model of rubble-pile SSDEM.
+
+   Linear spring-dashpot normal force, stick-slip tangential friction, rolling and twisting
+   spring-dashpot-sliders scaled by (beta R)^2, and cohesion c 4 (beta R)^2 acting only in
+   contact (SPEC section 2; Zhang et al. 2017/2018, Jiang et al. 2015). The contact laws
+   themselves live in rubble_contact.h; this class loops over neighbours, keeps the history in
+   FixRubbleHistory, tallies energy and virial, and watches overlaps and the time step.
+------------------------------------------------------------------------- */
+
+#ifndef LMP_PAIR_RUBBLE_H
+#define LMP_PAIR_RUBBLE_H
+
+#include "pair.h"
+
+#include "rubble_contact.h"
+
+#include <vector>
+
+namespace LAMMPS_NS {
+
+class PairRubble : public Pair {
+ public:
+  PairRubble(class LAMMPS *);
+  ~PairRubble() override;
+
+  void compute(int, int) override;
+  void settings(int, char **) override;
+  void coeff(int, char **) override;
+  void init_style() override;
+  double init_one(int, int) override;
+  void write_restart(FILE *) override;
+  void read_restart(FILE *) override;
+  void write_restart_settings(FILE *) override;
+  void read_restart_settings(FILE *) override;
+  void *extract(const char *, int &) override;
+  double memory_usage() override;
+
+  // ---- per-contact records for compute rubble/contacts
+  // 28 output columns, then the group masks of the two atoms (for group filtering)
+  static constexpr int NRECORD = 28;
+  static constexpr int NSTORE = NRECORD + 2;
+  // A compute registers itself at init; records are made on the steps it will be invoked on.
+  void request_records(class Compute *c) { contacts_computes.push_back(c); }
+  const std::vector<double> &contact_records() const { return records; }
+  bigint records_step() const { return records_at; }
+  class FixRubbleHistory *history() const { return fix_history; }
+
+  // Smallest collision time over type pairs (lightest atoms of each type), for checks and docs.
+  double min_collision_time() const { return tau_min; }
+
+ protected:
+  RubbleContact::Params **params;
+  double *maxrad;            // per type, largest radius present
+  double *minmass;           // per type, smallest mass present
+  double tau_min;            // collision time of the stiffest, lightest contact
+  double tau_kn;             // k_N of that contact
+
+  // run-time checks (pair_style keywords)
+  double overlap_warn;       // fraction of the smaller radius that triggers a warning
+  double overlap_stop;       // fraction that stops the run
+  double dt_warn_steps;      // warn when tau/dt falls below this
+  double dt_stop_steps;      // stop when tau/dt falls below this
+  int check_every;           // steps between the collective overlap/NaN checks
+  int overlap_warned;
+
+  class FixRubbleHistory *fix_history;
+  std::vector<class Compute *> contacts_computes;
+  std::vector<double> records;
+  bigint records_at;
+
+  void allocate();
+  void set_params(int, int, const RubbleContact::Params &);
+  void check_run_state(double maxratio, double kn_at_max, int nonfinite);
+};
+
+}    // namespace LAMMPS_NS
+
+#endif

@@ -1,0 +1,169 @@
+"""Drained triaxial test analysis (SPEC section 5).
+
+From time series of the axial strain ``eps1``, the axial and confining stresses ``sigma1``,
+``sigma3`` (and optionally ``sigma2``), the volumetric strain ``eps_v`` and the coordination number,
+all in the rock-mechanics convention (compression and contraction positive), this module gives the
+deviator, Young's modulus ``E = d sigma1 / d eps1`` and Poisson's ratio
+``nu = (1 - d eps_v / d eps1) / 2`` from the initial linear part, the peak (failure) state and its
+invariants.
+
+Fitting window rule (initial linear part)
+-----------------------------------------
+Let ``q = sigma1 - sigma3`` be the deviator, ``q0`` its value at the first sample of the shear
+stage and ``q_pk`` its peak. The window is the samples from the start of shear up to the first
+sample where ``q - q0`` reaches ``hi * (q_pk - q0)`` (default ``hi = 0.3``), excluding those below
+``lo * (q_pk - q0)`` (default ``lo = 0``, raise it to skip seating of the walls). ``E`` and the
+slope ``d eps_v / d eps1`` are least-squares slopes against ``eps1`` over that window. A window with
+fewer than 3 samples is an error (sample the curve more densely).
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from .strength import principal_invariants
+
+__all__ = ["TriaxialTest"]
+
+
+def _slope(x: np.ndarray, y: np.ndarray) -> float:
+    xm = x.mean()
+    return float(((x - xm) * (y - y.mean())).sum() / ((x - xm) ** 2).sum())
+
+
+class TriaxialTest:
+    """Elastic constants and failure state of one drained triaxial compression test.
+
+    Parameters
+    ----------
+    lo, hi : float
+        Fitting window as fractions of the deviator rise to the peak (see module docstring).
+    smooth : int
+        Width (samples) of a centred moving average applied to ``q`` before locating the peak
+        (1 = none). Only the peak location uses it; peak values are the raw samples there.
+
+    Examples
+    --------
+    >>> t = TriaxialTest().compute(eps1, sigma1, sigma3, eps_v)  # doctest: +SKIP
+    >>> t.E, t.nu, t.peak["q"]  # doctest: +SKIP
+    """
+
+    def __init__(self, lo: float = 0.0, hi: float = 0.3, smooth: int = 1):
+        if not 0.0 <= lo < hi <= 1.0:
+            raise ValueError(f"need 0 <= lo < hi <= 1, got lo={lo}, hi={hi}")
+        if smooth < 1:
+            raise ValueError(f"smooth must be >= 1, got {smooth}")
+        self.lo, self.hi, self.smooth = lo, hi, int(smooth)
+        self._r: Optional[dict] = None
+
+    def compute(self, eps1, sigma1, sigma3, eps_v, cn=None, sigma2=None,
+                time=None) -> "TriaxialTest":
+        """Analyse the shear stage.
+
+        Parameters
+        ----------
+        eps1 : array_like
+            Axial strain (compression positive), increasing through the shear stage.
+        sigma1, sigma3 : array_like
+            Axial and lateral stresses (Pa, compression positive).
+        eps_v : array_like
+            Volumetric strain (contraction positive).
+        cn : array_like, optional
+            Mechanical coordination number.
+        sigma2 : array_like, optional
+            Second lateral stress (defaults to ``sigma3``; an axisymmetric test).
+        time : array_like, optional
+            Time stamps (s), kept for plotting and the peak record.
+
+        Returns
+        -------
+        self
+        """
+        e1 = np.asarray(eps1, dtype=float)
+        s1 = np.asarray(sigma1, dtype=float)
+        s3 = np.asarray(sigma3, dtype=float)
+        ev = np.asarray(eps_v, dtype=float)
+        s2 = s3 if sigma2 is None else np.asarray(sigma2, dtype=float)
+        n = e1.size
+        for name, arr in (("sigma1", s1), ("sigma3", s3), ("eps_v", ev), ("sigma2", s2)):
+            if arr.size != n:
+                raise ValueError(f"{name} has {arr.size} samples, eps1 has {n}")
+        if n < 4:
+            raise ValueError(f"need at least 4 samples, got {n}")
+        q = s1 - s3
+        qs = q
+        if self.smooth > 1:
+            k = np.ones(self.smooth) / self.smooth
+            qs = np.convolve(np.pad(q, self.smooth // 2, mode="edge"), k, mode="valid")[:n]
+        ipk = int(np.argmax(qs))
+        q0 = q[0]
+        rise = q[ipk] - q0
+        if rise <= 0:
+            raise ValueError("the deviator never rises above its initial value: no shear stage?")
+        rel = (q[: ipk + 1] - q0) / rise
+        above = np.nonzero(rel >= self.hi)[0]
+        iend = int(above[0]) if above.size else ipk
+        win = np.arange(0, iend + 1)
+        win = win[rel[win] >= self.lo]
+        if win.size < 3:
+            raise ValueError(
+                f"only {win.size} samples in the initial linear window ({self.lo:g}..{self.hi:g} "
+                "of the peak deviator): output the thermo data more often")
+        E = _slope(e1[win], s1[win])
+        dev_de1 = _slope(e1[win], ev[win])
+        nu = 0.5 * (1.0 - dev_de1)
+        i1, sj2 = principal_invariants(s1[ipk], s2[ipk], s3[ipk])
+        peak = dict(index=ipk, eps1=float(e1[ipk]), sigma1=float(s1[ipk]), sigma2=float(s2[ipk]),
+                    sigma3=float(s3[ipk]), q=float(q[ipk]), eps_v=float(ev[ipk]), I1=float(i1),
+                    sqrt_J2=float(sj2))
+        if time is not None:
+            peak["time"] = float(np.asarray(time, dtype=float)[ipk])
+        if cn is not None:
+            peak["cn"] = float(np.asarray(cn, dtype=float)[ipk])
+        self._r = dict(E=E, nu=nu, dev_de1=dev_de1, window=win, peak=peak, q=q, eps1=e1,
+                       eps_v=ev, sigma1=s1, sigma3=s3, cn=None if cn is None else np.asarray(cn, float),
+                       time=None if time is None else np.asarray(time, float))
+        return self
+
+    def _get(self, k):
+        if self._r is None:
+            raise RuntimeError("call compute() first")
+        return self._r[k]
+
+    @property
+    def E(self) -> float:
+        """Young's modulus (Pa): slope of ``sigma1`` against ``eps1`` over the window."""
+        return self._get("E")
+
+    @property
+    def nu(self) -> float:
+        """Poisson's ratio ``(1 - d eps_v/d eps1)/2`` over the window."""
+        return self._get("nu")
+
+    @property
+    def window(self) -> np.ndarray:
+        """Indices of the samples used for ``E`` and ``nu``."""
+        return self._get("window")
+
+    @property
+    def deviator(self) -> np.ndarray:
+        """``sigma1 - sigma3`` per sample (Pa)."""
+        return self._get("q")
+
+    @property
+    def peak(self) -> dict:
+        """Failure (peak deviator) state: index, eps1, sigma1..3, q, eps_v, I1, sqrt_J2 (+cn, time)."""
+        return self._get("peak")
+
+    @property
+    def failure_invariants(self):
+        """``(I1, sqrt(J2))`` at the peak (Pa)."""
+        p = self.peak
+        return p["I1"], p["sqrt_J2"]
+
+    @property
+    def curves(self) -> dict:
+        """The input series and the deviator, for plotting."""
+        return {k: self._get(k) for k in ("eps1", "q", "eps_v", "sigma1", "sigma3", "cn", "time")}

@@ -1,0 +1,113 @@
+"""Invariants and the Drucker-Prager fit with confidence intervals."""
+
+from __future__ import annotations
+
+import math
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np
+import pytest
+
+from rubble.analysis.strength import (DruckerPragerFit, principal_invariants, stress_invariants,
+                                      stress_ratio)
+from rubble.theory import dp_slope, friction_angle
+
+
+def test_invariants_of_tensor_and_principal_agree_and_rotate():
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        p = rng.uniform(-1e5, 1e5, 3)
+        Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        sig = Q @ np.diag(p) @ Q.T
+        i1, sj = stress_invariants(sig)
+        i1p, sjp = principal_invariants(*p)
+        assert i1 == pytest.approx(i1p) and sj == pytest.approx(sjp)
+    # Triaxial state s1 = 3, s2 = s3 = 1: I1 = 5, J2 = (4 + 0 + 4)/6.
+    i1, sj = principal_invariants(3.0, 1.0, 1.0)
+    assert i1 == 5.0 and sj == pytest.approx(math.sqrt(8 / 6))
+    # Pure shear has I1 = 0 and sqrt(J2) = tau.
+    tau = 7.0
+    i1, sj = stress_invariants(np.array([[0, tau, 0], [tau, 0, 0], [0, 0, 0.0]]))
+    assert i1 == 0 and sj == pytest.approx(tau)
+
+
+def test_stress_ratio():
+    lam = stress_ratio([1.0e5, 2.0e5, -1e6], [3.0e4, 3.0e4, 1.0], s=0.2, C=1.0e4)
+    np.testing.assert_allclose(lam[:2], [3e4 / 3e4, 3e4 / 5e4])
+    assert np.isinf(lam[2])
+
+
+def test_fit_recovers_exact_line():
+    s_true, C_true = 0.31, 4.2e3
+    i1 = np.array([1.6e5, 3.1e5, 6.4e5, 9.0e5])
+    fit = DruckerPragerFit().compute(i1, C_true + s_true * i1)
+    assert fit.s == pytest.approx(s_true, rel=1e-12)
+    assert fit.C == pytest.approx(C_true, rel=1e-9)
+    assert fit.phi == pytest.approx(friction_angle(s_true))
+    # Exact data: the intervals collapse onto the estimates.
+    assert fit.s_ci[1] - fit.s_ci[0] < 1e-12
+    assert fit.dof == 2
+
+
+def test_three_point_interval_uses_one_dof():
+    i1 = np.array([1.5e5, 3.0e5, 6.0e5])
+    y = np.array([5.0e4, 9.0e4, 2.1e5])
+    fit = DruckerPragerFit().compute(i1, y)
+    # Independent computation of the slope's standard error with numpy's polyfit covariance.
+    coef, cov = np.polyfit(i1, y, 1, cov="unscaled")
+    resid = y - np.polyval(coef, i1)
+    se_s = math.sqrt(cov[0, 0] * (resid**2).sum() / 1)
+    t90_dof1 = 6.313751514675041  # Student t, 95th percentile, 1 dof = tan(0.45 pi)
+    assert t90_dof1 == pytest.approx(math.tan(0.45 * math.pi))
+    assert fit.s == pytest.approx(coef[0])
+    assert fit.s_ci[1] - fit.s == pytest.approx(t90_dof1 * se_s, rel=1e-9)
+    lo, hi = fit.phi_ci
+    assert lo < fit.phi < hi
+    assert lo == pytest.approx(friction_angle(max(fit.s_ci[0], -1 / (2 * math.sqrt(3)))))
+
+
+@pytest.mark.parametrize("npts", [3, 5])
+def test_interval_coverage_is_nominal(npts):
+    rng = np.random.default_rng(2024 + npts)
+    phi_true, C_true = 32.0, 6.0e3
+    s_true = dp_slope(phi_true)
+    i1 = np.linspace(1.5e5, 6.0e5, npts)
+    ndraw = 2000
+    hit_s = hit_C = hit_phi = 0
+    for _ in range(ndraw):
+        y = C_true + s_true * i1 + rng.normal(0.0, 3.0e3, npts)
+        f = DruckerPragerFit(0.90).compute(i1, y)
+        hit_s += f.s_ci[0] <= s_true <= f.s_ci[1]
+        hit_C += f.C_ci[0] <= C_true <= f.C_ci[1]
+        hit_phi += f.phi_ci[0] <= phi_true <= f.phi_ci[1]
+    for hits in (hit_s, hit_C, hit_phi):
+        assert 0.85 <= hits / ndraw <= 0.95
+    # A narrower confidence level must give narrower intervals.
+    y = C_true + s_true * i1 + rng.normal(0.0, 3.0e3, npts)
+    w90 = np.diff(DruckerPragerFit(0.90).compute(i1, y).s_ci)[0]
+    w50 = np.diff(DruckerPragerFit(0.50).compute(i1, y).s_ci)[0]
+    assert w50 < w90
+
+
+def test_fit_refuses_degenerate_input():
+    with pytest.raises(ValueError):
+        DruckerPragerFit().compute([1.0, 1.0, 1.0], [1.0, 2.0, 3.0])
+    with pytest.raises(ValueError):
+        DruckerPragerFit().compute([1.0], [1.0])
+    with pytest.raises(RuntimeError):
+        DruckerPragerFit().s
+
+
+def test_dp_plane_plot(tmp_path):
+    from rubble.analysis import plots
+
+    i1 = np.array([1.5e5, 3.0e5, 6.0e5])
+    fit = DruckerPragerFit().compute(i1, 2.0e3 + 0.25 * i1 + np.array([1e3, -2e3, 1e3]))
+    fig = plots.dp_plane(fit, path=str(tmp_path / "dp.png"))
+    assert (tmp_path / "dp.png").is_file()
+    line = fig.axes[0].lines[0]
+    x, y = line.get_xdata(), line.get_ydata()
+    np.testing.assert_allclose(y, (fit.C + fit.s * x * 1e3) / 1e3)

@@ -1,0 +1,974 @@
+/* ----------------------------------------------------------------------
+   USER-RUBBLE: fix gravity/tree (Barnes-Hut self-gravity). See fix_gravity_tree.h and
+   docs/fix_gravity_tree.md for the method, its accuracy and its limits.
+------------------------------------------------------------------------- */
+
+#include "fix_gravity_tree.h"
+
+#include "atom.h"
+#include "comm.h"
+#include "domain.h"
+#include "error.h"
+#include "group.h"
+#include "update.h"
+#include "utils.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <limits>
+#include <numeric>
+
+using namespace LAMMPS_NS;
+using namespace FixConst;
+
+namespace {
+// Cells deeper than this are leaves whatever their count: 2^-40 of the box is below the
+// resolution of double-precision coordinates, so only (nearly) coincident centres get here.
+constexpr int MAX_DEPTH = 40;
+// Number of entries of the global output vector.
+constexpr int NVECTOR = 10;
+// Version tag of the restart record.
+constexpr double RESTART_VERSION = 1.0;
+// Accepted cells with this few particles are summed particle by particle: that is exact and
+// not dearer than one multipole term.
+constexpr int SMALL_CELL_MONOPOLE = 1;
+constexpr int SMALL_CELL_QUADRUPOLE = 2;
+constexpr int SMALL_CELL_OCTUPOLE = 4;
+// Values per cell in the interaction list: com (3), mass, quadrupole (6), octupole (10).
+constexpr int CSTRIDE = 20;
+
+inline double sq(double a)
+{
+  return a * a;
+}
+}    // namespace
+
+/* ---------------------------------------------------------------------- */
+
+FixGravityTree::FixGravityTree(LAMMPS *lmp, int narg, char **arg) :
+    Fix(lmp, narg, arg), gconst(6.674e-11), theta(0.5), order(3), mode(TREE), refresh_every(1),
+    soft(-1.0), eps2(0.0), leafsize(8), groupsize(32), ntotal(0), depth(0), field_valid(false),
+    last_refresh(-1), energy(0.0), energy_corr_local(0.0), energy_corr_step(-1),
+    energy_step(-1), energy_now(0.0), time_last(0.0), time_total(0.0), nevals(0.0),
+    inter_pp(0.0), inter_pc(0.0), treedepth_out(0.0), ncells_out(0.0)
+{
+  com_all[0] = com_all[1] = com_all[2] = 0.0;
+
+  int iarg = 3;
+  while (iarg < narg) {
+    const std::string key = arg[iarg];
+    if (iarg + 1 >= narg)
+      error->all(FLERR, "fix gravity/tree: keyword '{}' needs a value (fix ID group gravity/tree "
+                 "[theta t] [order 0|2|3] [every k] [G g] [mode tree|direct] [soft eps|auto])",
+                 key);
+    const char *val = arg[iarg + 1];
+    if (key == "theta") {
+      theta = utils::numeric(FLERR, val, false, lmp);
+      if (!(theta >= 0.0) || !std::isfinite(theta))
+        error->all(FLERR, "fix gravity/tree: theta must be >= 0 (0 = exact), got {}", val);
+    } else if (key == "order") {
+      const std::string v = val;
+      if (v == "0" || v == "monopole")
+        order = 0;
+      else if (v == "2" || v == "quadrupole")
+        order = 2;
+      else if (v == "3" || v == "octupole")
+        order = 3;
+      else
+        error->all(FLERR, "fix gravity/tree: order must be 0 (monopole), 2 (quadrupole) or 3 "
+                   "(octupole), got '{}' (the dipole about the centre of mass vanishes, so "
+                   "order 1 would be order 0)", v);
+    } else if (key == "every") {
+      refresh_every = utils::inumeric(FLERR, val, false, lmp);
+      if (refresh_every < 1)
+        error->all(FLERR, "fix gravity/tree: every must be >= 1 (recompute the field every k "
+                   "steps), got {}", val);
+    } else if (key == "G") {
+      gconst = utils::numeric(FLERR, val, false, lmp);
+      if (!(gconst > 0.0) || !std::isfinite(gconst))
+        error->all(FLERR, "fix gravity/tree: G must be > 0, got {}", val);
+    } else if (key == "mode") {
+      const std::string v = val;
+      if (v == "tree")
+        mode = TREE;
+      else if (v == "direct")
+        mode = DIRECT;
+      else
+        error->all(FLERR, "fix gravity/tree: mode must be 'tree' or 'direct', got '{}'", v);
+    } else if (key == "soft") {
+      if (strcmp(val, "auto") == 0)
+        soft = -1.0;
+      else {
+        soft = utils::numeric(FLERR, val, false, lmp);
+        if (!(soft >= 0.0) || !std::isfinite(soft))
+          error->all(FLERR, "fix gravity/tree: soft must be >= 0 or 'auto', got {}", val);
+      }
+    } else if (key == "leaf") {
+      leafsize = utils::inumeric(FLERR, val, false, lmp);
+      if (leafsize < 1 || leafsize > 1024)
+        error->all(FLERR, "fix gravity/tree: leaf must be in [1, 1024], got {}", val);
+    } else if (key == "ngroup") {
+      groupsize = utils::inumeric(FLERR, val, false, lmp);
+      if (groupsize < 1 || groupsize > 4096)
+        error->all(FLERR, "fix gravity/tree: ngroup must be in [1, 4096], got {}", val);
+    } else {
+      error->all(FLERR, "fix gravity/tree: unknown keyword '{}' (known: theta, order, every, G, "
+                 "mode, soft, leaf, ngroup)", key);
+    }
+    iarg += 2;
+  }
+  if (groupsize < leafsize) groupsize = leafsize;
+
+  // Outputs: the scalar is the group's potential energy (fix_modify energy yes adds it to pe).
+  scalar_flag = 1;
+  extscalar = 1;
+  vector_flag = 1;
+  size_vector = NVECTOR;
+  extvector = -1;
+  extlist = new int[NVECTOR];
+  for (int i = 0; i < NVECTOR; ++i) extlist[i] = 0;
+  extlist[0] = 1;    // energy is extensive; times and tree statistics are not
+  global_freq = 1;
+  energy_global_flag = 1;
+  virial_global_flag = virial_peratom_flag = 1;
+  restart_global = 1;
+  dynamic_group_allow = 0;
+
+  check_box();
+  if (!atom->tag_enable)
+    error->all(FLERR, "fix gravity/tree needs atom IDs (atom_modify id yes)");
+}
+
+/* ---------------------------------------------------------------------- */
+
+FixGravityTree::~FixGravityTree()
+{
+  delete[] extlist;
+  extlist = nullptr;
+}
+
+/* ---------------------------------------------------------------------- */
+
+int FixGravityTree::setmask()
+{
+  return POST_FORCE;
+}
+
+/* ---------------------------------------------------------------------- */
+
+void FixGravityTree::check_box() const
+{
+  if (domain->xperiodic || domain->yperiodic || domain->zperiodic)
+    error->all(FLERR, "fix gravity/tree: the box is periodic in {}{}{}; self-gravity of an "
+               "isolated body needs open boundaries (boundary f, s or m in x, y and z)",
+               domain->xperiodic ? "x" : "", domain->yperiodic ? "y" : "",
+               domain->zperiodic ? "z" : "");
+}
+
+/* ---------------------------------------------------------------------- */
+
+void FixGravityTree::check_mass()
+{
+  const bigint n = group->count(igroup);
+  const double mtot = group->mass(igroup);
+  if (n == 0 || !(mtot > 0.0))
+    error->all(FLERR, "fix gravity/tree: group {} has no mass ({} atoms, total mass {}); "
+               "gravity needs massive particles in the group", group->names[igroup], n, mtot);
+  if (n > std::numeric_limits<int>::max() / 8)
+    error->all(FLERR, "fix gravity/tree: group {} has {} atoms; the all-gather scheme holds at "
+               "most {} (see docs, 'Restrictions')", group->names[igroup], n,
+               std::numeric_limits<int>::max() / 8);
+}
+
+/* ---------------------------------------------------------------------- */
+
+void FixGravityTree::init()
+{
+  check_box();
+  if (!atom->rmass_flag && !atom->mass)
+    error->all(FLERR, "fix gravity/tree needs per-atom masses (rmass, e.g. atom_style sphere) or "
+               "per-type masses (mass command)");
+  if (utils::strmatch(update->integrate_style, "^respa"))
+    error->all(FLERR, "fix gravity/tree does not support run_style respa");
+  check_mass();
+
+  // A tiny softening only guards (nearly) coincident centres: 1e-9 of the smallest radius
+  // changes the force between touching spheres by ~1e-19 relative.
+  double eps = soft;
+  if (eps < 0.0) {
+    eps = 0.0;
+    if (atom->radius_flag) {
+      double rmin = std::numeric_limits<double>::max();
+      const int *mask = atom->mask;
+      for (int i = 0; i < atom->nlocal; ++i)
+        if ((mask[i] & groupbit) && atom->radius[i] > 0.0) rmin = std::min(rmin, atom->radius[i]);
+      double rall;
+      MPI_Allreduce(&rmin, &rall, 1, MPI_DOUBLE, MPI_MIN, world);
+      if (rall < std::numeric_limits<double>::max()) eps = 1.0e-9 * rall;
+    }
+  }
+  eps2 = eps * eps;
+}
+
+/* ---------------------------------------------------------------------- */
+
+void FixGravityTree::setup(int vflag)
+{
+  post_force(vflag);
+}
+
+/* ---------------------------------------------------------------------- */
+
+void FixGravityTree::find_mine()
+{
+  mine.clear();
+  const int *mask = atom->mask;
+  for (int i = 0; i < atom->nlocal; ++i)
+    if (mask[i] & groupbit) mine.push_back(i);
+  acc.assign(3 * mine.size(), 0.0);
+  phi.assign(mine.size(), 0.0);
+}
+
+/* ---------------------------------------------------------------------- */
+
+void FixGravityTree::post_force(int vflag)
+{
+  v_init(vflag);
+
+  bool fresh = true;
+  const bigint step = update->ntimestep;
+  if (refresh_every > 1 && field_valid) {
+    const bigint since = step - last_refresh;
+    if (since > 0 && since < refresh_every && step % refresh_every != 0) fresh = !reuse_field();
+  }
+  if (fresh) evaluate();
+
+  double **x = atom->x;
+  double **f = atom->f;
+  const double *rmass = atom->rmass;
+  const double *tmass = atom->mass;
+  const int *type = atom->type;
+  const int n = static_cast<int>(mine.size());
+  for (int k = 0; k < n; ++k) {
+    const int i = mine[k];
+    const double m = rmass ? rmass[i] : tmass[type[i]];
+    const double fx = m * acc[3 * k], fy = m * acc[3 * k + 1], fz = m * acc[3 * k + 2];
+    f[i][0] += fx;
+    f[i][1] += fy;
+    f[i][2] += fz;
+    if (evflag) {
+      // Positions about the group's centre of mass make the virial independent of the origin
+      // even though tree forces do not sum exactly to zero.
+      const double rx = x[i][0] - com_all[0], ry = x[i][1] - com_all[1],
+                   rz = x[i][2] - com_all[2];
+      double v[6] = {rx * fx, ry * fy, rz * fz, rx * fy, rx * fz, ry * fz};
+      v_tally(i, v);
+    }
+  }
+}
+
+/* ----------------------------------------------------------------------
+   all-gather x, m, ID of the group; order by ID so that every rank count builds the same tree
+------------------------------------------------------------------------- */
+
+void FixGravityTree::gather()
+{
+  find_mine();
+  const int n = static_cast<int>(mine.size());
+  const int nprocs = comm->nprocs;
+  double **x = atom->x;
+  const double *rmass = atom->rmass;
+  const double *tmass = atom->mass;
+  const int *type = atom->type;
+  const tagint *tag = atom->tag;
+
+  std::vector<double> sendbuf(5 * (size_t) n);
+  for (int k = 0; k < n; ++k) {
+    const int i = mine[k];
+    sendbuf[5 * k] = x[i][0];
+    sendbuf[5 * k + 1] = x[i][1];
+    sendbuf[5 * k + 2] = x[i][2];
+    sendbuf[5 * k + 3] = rmass ? rmass[i] : tmass[type[i]];
+    sendbuf[5 * k + 4] = (double) tag[i];
+  }
+  counts.assign(nprocs, 0);
+  displs.assign(nprocs, 0);
+  MPI_Allgather(&n, 1, MPI_INT, counts.data(), 1, MPI_INT, world);
+  std::vector<int> c5(nprocs), d5(nprocs);
+  ntotal = 0;
+  for (int p = 0; p < nprocs; ++p) {
+    displs[p] = ntotal;
+    ntotal += counts[p];
+    c5[p] = 5 * counts[p];
+    d5[p] = 5 * displs[p];
+  }
+  std::vector<double> recv(5 * (size_t) ntotal);
+  MPI_Allgatherv(sendbuf.data(), 5 * n, MPI_DOUBLE, recv.data(), c5.data(), d5.data(),
+                 MPI_DOUBLE, world);
+
+  gsrc.resize(ntotal);
+  std::iota(gsrc.begin(), gsrc.end(), 0);
+  std::sort(gsrc.begin(), gsrc.end(),
+            [&recv](int a, int b) { return recv[5 * (size_t) a + 4] < recv[5 * (size_t) b + 4]; });
+  stag.resize(ntotal);
+  gx.resize(3 * (size_t) ntotal);
+  gm.resize(ntotal);
+  double mtot = 0.0, cm[3] = {0.0, 0.0, 0.0};
+  for (int s = 0; s < ntotal; ++s) {
+    const double *r = &recv[5 * (size_t) gsrc[s]];
+    gx[3 * s] = r[0];
+    gx[3 * s + 1] = r[1];
+    gx[3 * s + 2] = r[2];
+    gm[s] = r[3];
+    stag[s] = r[4];
+    mtot += r[3];
+    cm[0] += r[3] * r[0];
+    cm[1] += r[3] * r[1];
+    cm[2] += r[3] * r[2];
+  }
+  for (int d = 0; d < 3; ++d) com_all[d] = mtot > 0.0 ? cm[d] / mtot : 0.0;
+  tperm.resize(ntotal);
+  std::iota(tperm.begin(), tperm.end(), 0);
+}
+
+/* ----------------------------------------------------------------------
+   octree: cells in depth-first order, each with a skip pointer to the cell after its subtree,
+   so the walk is a loop without a stack; particles of a cell are contiguous (tree order)
+------------------------------------------------------------------------- */
+
+void FixGravityTree::build_tree()
+{
+  cells.clear();
+  groups.clear();
+  depth = 0;
+  if (ntotal == 0) return;
+  double lo[3], hi[3];
+  for (int d = 0; d < 3; ++d) lo[d] = hi[d] = gx[d];
+  for (int s = 1; s < ntotal; ++s)
+    for (int d = 0; d < 3; ++d) {
+      lo[d] = std::min(lo[d], gx[3 * s + d]);
+      hi[d] = std::max(hi[d], gx[3 * s + d]);
+    }
+  double centre[3], half = 0.0;
+  for (int d = 0; d < 3; ++d) {
+    centre[d] = 0.5 * (lo[d] + hi[d]);
+    half = std::max(half, 0.5 * (hi[d] - lo[d]));
+  }
+  if (!(half > 0.0)) half = 1.0;
+
+  const std::vector<double> sx(gx);    // positions in sorted order, indexed through tperm
+  std::vector<int> scratch(ntotal);
+  cells.reserve(2 * (ntotal / std::max(1, leafsize) + 1) + 16);
+  build_cell(0, ntotal, centre, half, 0, false, scratch, sx);
+
+  // permute particle data into tree order
+  std::vector<double> m2(ntotal);
+  for (int j = 0; j < ntotal; ++j) {
+    const int s = tperm[j];
+    gx[3 * j] = sx[3 * s];
+    gx[3 * j + 1] = sx[3 * s + 1];
+    gx[3 * j + 2] = sx[3 * s + 2];
+    m2[j] = gm[s];
+  }
+  gm.swap(m2);
+}
+
+int FixGravityTree::build_cell(int first, int count, const double centre[3], double half, int lvl,
+                               bool in_group, std::vector<int> &scratch,
+                               const std::vector<double> &sx)
+{
+  const int c = static_cast<int>(cells.size());
+  cells.push_back(Cell());
+  cells[c].first = first;
+  cells[c].count = count;
+  depth = std::max(depth, lvl);
+  const bool leaf = count <= leafsize || lvl >= MAX_DEPTH;
+  cells[c].leaf = leaf ? 1 : 0;
+  bool is_group = false;
+  if (!in_group && (count <= groupsize || leaf)) {
+    is_group = true;
+    groups.push_back(c);
+  }
+  if (!leaf) {
+    // stable counting sort of this cell's particles by octant
+    int n_oct[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+    for (int j = first; j < first + count; ++j) {
+      const double *r = &sx[3 * (size_t) tperm[j]];
+      const int o = (r[0] > centre[0]) | ((r[1] > centre[1]) << 1) | ((r[2] > centre[2]) << 2);
+      ++n_oct[o];
+    }
+    int start[8];
+    start[0] = first;
+    for (int o = 1; o < 8; ++o) start[o] = start[o - 1] + n_oct[o - 1];
+    int pos[8];
+    std::copy(start, start + 8, pos);
+    for (int j = first; j < first + count; ++j) {
+      const double *r = &sx[3 * (size_t) tperm[j]];
+      const int o = (r[0] > centre[0]) | ((r[1] > centre[1]) << 1) | ((r[2] > centre[2]) << 2);
+      scratch[pos[o]++] = tperm[j];
+    }
+    std::copy(scratch.begin() + first, scratch.begin() + first + count, tperm.begin() + first);
+    const double h = 0.5 * half;
+    for (int o = 0; o < 8; ++o) {
+      if (n_oct[o] == 0) continue;
+      const double cc[3] = {centre[0] + ((o & 1) ? h : -h), centre[1] + ((o & 2) ? h : -h),
+                            centre[2] + ((o & 4) ? h : -h)};
+      build_cell(start[o], n_oct[o], cc, h, lvl + 1, in_group || is_group, scratch, sx);
+    }
+  }
+  cells[c].next = static_cast<int>(cells.size());
+  return c;
+}
+
+/* ----------------------------------------------------------------------
+   mass, centre of mass, traceless quadrupole and octupole of every cell about its centre of
+   mass, and its acceptance radius from b_max, the largest distance of one of its particles to
+   the centre of mass. Children come after parents, so a backward sweep has the children's mass
+   and centre ready; the higher moments are summed over the cell's particles directly (each
+   particle is visited once per level: O(N log N), and free of parallel-axis round-off).
+------------------------------------------------------------------------- */
+
+void FixGravityTree::compute_moments()
+{
+  const int ncell = static_cast<int>(cells.size());
+  moments.assign(ncell, Moments());
+  for (int c = ncell - 1; c >= 0; --c) {
+    Cell &cell = cells[c];
+    Moments &mo = moments[c];
+    double m = 0.0, s[3] = {0.0, 0.0, 0.0};
+    if (cell.leaf) {
+      for (int j = cell.first; j < cell.first + cell.count; ++j) {
+        m += gm[j];
+        for (int d = 0; d < 3; ++d) s[d] += gm[j] * gx[3 * j + d];
+      }
+    } else {
+      for (int k = c + 1; k < cell.next; k = cells[k].next) {
+        m += moments[k].mass;
+        for (int d = 0; d < 3; ++d) s[d] += moments[k].mass * cells[k].com[d];
+      }
+    }
+    mo.mass = m;
+    for (int d = 0; d < 3; ++d) cell.com[d] = m > 0.0 ? s[d] / m : gx[3 * cell.first + d];
+
+    // raw second and third moments about the centre of mass
+    double m2[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+    double m3[10] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+    double b2 = 0.0;
+    const bool need3 = order >= 3;
+    for (int j = cell.first; j < cell.first + cell.count; ++j) {
+      const double w = gm[j];
+      const double dx = gx[3 * j] - cell.com[0], dy = gx[3 * j + 1] - cell.com[1],
+                   dz = gx[3 * j + 2] - cell.com[2];
+      b2 = std::max(b2, dx * dx + dy * dy + dz * dz);
+      const double wxx = w * dx * dx, wxy = w * dx * dy, wxz = w * dx * dz, wyy = w * dy * dy,
+                   wyz = w * dy * dz, wzz = w * dz * dz;
+      m2[0] += wxx;
+      m2[1] += wxy;
+      m2[2] += wxz;
+      m2[3] += wyy;
+      m2[4] += wyz;
+      m2[5] += wzz;
+      if (need3) {
+        m3[0] += wxx * dx;
+        m3[1] += wxx * dy;
+        m3[2] += wxx * dz;
+        m3[3] += wyy * dx;
+        m3[4] += wxy * dz;
+        m3[5] += wzz * dx;
+        m3[6] += wyy * dy;
+        m3[7] += wyy * dz;
+        m3[8] += wzz * dy;
+        m3[9] += wzz * dz;
+      }
+    }
+    // Q = 3 M2 - tr(M2) I
+    const double tr = m2[0] + m2[3] + m2[5];
+    mo.q[0] = 3.0 * m2[0] - tr;
+    mo.q[1] = 3.0 * m2[1];
+    mo.q[2] = 3.0 * m2[2];
+    mo.q[3] = 3.0 * m2[3] - tr;
+    mo.q[4] = 3.0 * m2[4];
+    mo.q[5] = 3.0 * m2[5] - tr;
+    // O' = M3 - (t_i d_jk + t_j d_ik + t_k d_ij)/5 with t_i = M3_ijj: the trace terms of the
+    // octupole potential vanish (1/r is harmonic), so the kernel needs only O':rr and O':rrr
+    const double tx = (m3[0] + m3[3] + m3[5]) / 5.0, ty = (m3[1] + m3[6] + m3[8]) / 5.0,
+                 tz = (m3[2] + m3[7] + m3[9]) / 5.0;
+    mo.o[0] = m3[0] - 3.0 * tx;    // xxx
+    mo.o[1] = m3[1] - ty;          // xxy
+    mo.o[2] = m3[2] - tz;          // xxz
+    mo.o[3] = m3[3] - tx;          // xyy
+    mo.o[4] = m3[4];               // xyz
+    mo.o[5] = m3[5] - tx;          // xzz
+    mo.o[6] = m3[6] - 3.0 * ty;    // yyy
+    mo.o[7] = m3[7] - tz;          // yyz
+    mo.o[8] = m3[8] - ty;          // yzz
+    mo.o[9] = m3[9] - 3.0 * tz;    // zzz
+
+    const double bmax = std::sqrt(b2);
+    // theta = 0 opens every cell (exact sum). theta > 1 still keeps the target outside the
+    // cell's b_max sphere, where the expansion converges.
+    cell.crit = theta > 0.0 ? std::max(bmax / theta, bmax) : std::numeric_limits<double>::max();
+  }
+
+  const int ng = static_cast<int>(groups.size());
+  gcentre.assign(4 * (size_t) ng, 0.0);
+  for (int g = 0; g < ng; ++g) {
+    const Cell &cell = cells[groups[g]];
+    double lo[3], hi[3];
+    for (int d = 0; d < 3; ++d) lo[d] = hi[d] = gx[3 * cell.first + d];
+    for (int j = cell.first; j < cell.first + cell.count; ++j)
+      for (int d = 0; d < 3; ++d) {
+        lo[d] = std::min(lo[d], gx[3 * j + d]);
+        hi[d] = std::max(hi[d], gx[3 * j + d]);
+      }
+    double *gc = &gcentre[4 * g];
+    for (int d = 0; d < 3; ++d) gc[d] = 0.5 * (lo[d] + hi[d]);
+    double r2 = 0.0;
+    for (int j = cell.first; j < cell.first + cell.count; ++j)
+      r2 = std::max(r2, sq(gx[3 * j] - gc[0]) + sq(gx[3 * j + 1] - gc[1]) +
+                            sq(gx[3 * j + 2] - gc[2]));
+    gc[3] = std::sqrt(r2);
+  }
+}
+
+/* ----------------------------------------------------------------------
+   interaction lists shared by all particles of group g: a cell is accepted when the group's
+   bounding sphere lies wholly beyond the cell's acceptance radius, so the criterion holds for
+   every particle of the group (Barnes 1990, vectorised tree walk)
+------------------------------------------------------------------------- */
+
+void FixGravityTree::walk_group(int g)
+{
+  px.clear();
+  py.clear();
+  pz.clear();
+  pmass.clear();
+  clist.clear();
+  const double *gc = &gcentre[4 * g];
+  const double rg = gc[3];
+  const int ncell = static_cast<int>(cells.size());
+  const int small = order == 3   ? SMALL_CELL_OCTUPOLE
+      : order == 2                 ? SMALL_CELL_QUADRUPOLE
+                                   : SMALL_CELL_MONOPOLE;
+  const Cell *cl = cells.data();
+
+  auto push_particles = [this](const Cell &c) {
+    for (int j = c.first; j < c.first + c.count; ++j) {
+      px.push_back(gx[3 * j]);
+      py.push_back(gx[3 * j + 1]);
+      pz.push_back(gx[3 * j + 2]);
+      pmass.push_back(gm[j]);
+    }
+  };
+
+  int n = 0;
+  while (n < ncell) {
+    const Cell &c = cl[n];
+    const double d2 = sq(c.com[0] - gc[0]) + sq(c.com[1] - gc[1]) + sq(c.com[2] - gc[2]);
+    const double reach = c.crit + rg;
+    if (d2 > reach * reach) {
+      if (c.count <= small) {
+        push_particles(c);
+      } else {
+        const Moments &mo = moments[n];
+        clist.insert(clist.end(), c.com, c.com + 3);
+        clist.push_back(mo.mass);
+        clist.insert(clist.end(), mo.q, mo.q + 6);
+        clist.insert(clist.end(), mo.o, mo.o + 10);
+      }
+      n = c.next;
+    } else if (c.leaf) {
+      push_particles(c);
+      n = c.next;
+    } else {
+      ++n;
+    }
+  }
+}
+
+/* ----------------------------------------------------------------------
+   field on my particles in [first, first+count) (tree order) from the current lists
+------------------------------------------------------------------------- */
+
+template <int ORDER>
+void FixGravityTree::eval_targets(int first, int count, double &npp, double &npc)
+{
+  const int np = static_cast<int>(px.size());
+  const int nc = static_cast<int>(clist.size()) / CSTRIDE;
+  const double *PX = px.data(), *PY = py.data(), *PZ = pz.data(), *PM = pmass.data();
+  const double *CL = clist.data();
+  const double e2 = eps2;
+
+  for (int j = first; j < first + count; ++j) {
+    const int k = owned[j];
+    if (k < 0) continue;
+    const double xi = gx[3 * j], yi = gx[3 * j + 1], zi = gx[3 * j + 2];
+    double ax = 0.0, ay = 0.0, az = 0.0, ph = 0.0;
+
+    // particle-particle: a = sum m d / r^3, phi = -sum m / r; coincident centres (d = 0,
+    // including the particle itself) contribute nothing
+    for (int l = 0; l < np; ++l) {
+      const double dx = PX[l] - xi, dy = PY[l] - yi, dz = PZ[l] - zi;
+      const double d2 = dx * dx + dy * dy + dz * dz;
+      const double rinv = d2 > 0.0 ? 1.0 / std::sqrt(d2 + e2) : 0.0;
+      const double mr = PM[l] * rinv;
+      const double mr3 = mr * rinv * rinv;
+      ax += mr3 * dx;
+      ay += mr3 * dy;
+      az += mr3 * dz;
+      ph -= mr;
+    }
+
+    // particle-cell, expansion about the cell's centre of mass, r = x_i - com (G = 1):
+    //   phi = -M/r - (r.Q.r)/(2 r^5) - (5/2) O:rrr / r^7
+    //   a   = -M r/r^3 + Q.r/r^5 - (5/2)(r.Q.r) r/r^7 + (15/2) O:rr/r^7 - (35/2) O:rrr r/r^9
+    // with Q, O the traceless quadrupole and octupole of compute_moments()
+    for (int l = 0; l < nc; ++l) {
+      const double *c = CL + (size_t) CSTRIDE * l;
+      const double dx = xi - c[0], dy = yi - c[1], dz = zi - c[2];
+      const double r2 = dx * dx + dy * dy + dz * dz;
+      const double rinv = 1.0 / std::sqrt(r2);
+      const double rinv2 = rinv * rinv;
+      const double rinv3 = rinv * rinv2;
+      double radial = -c[3] * rinv3;
+      double ex = 0.0, ey = 0.0, ez = 0.0;
+      double p = c[3] * rinv;
+      if (ORDER >= 2) {
+        const double *q = c + 4;
+        const double rinv5 = rinv3 * rinv2;
+        const double qx = q[0] * dx + q[1] * dy + q[2] * dz;
+        const double qy = q[1] * dx + q[3] * dy + q[4] * dz;
+        const double qz = q[2] * dx + q[4] * dy + q[5] * dz;
+        const double rqr = dx * qx + dy * qy + dz * qz;
+        radial -= 2.5 * rqr * rinv5 * rinv2;
+        ex += qx * rinv5;
+        ey += qy * rinv5;
+        ez += qz * rinv5;
+        p += 0.5 * rqr * rinv5;
+        if (ORDER >= 3) {
+          const double *o = c + 10;
+          const double rinv7 = rinv5 * rinv2;
+          const double xx = dx * dx, xy = dx * dy, xz = dx * dz, yy = dy * dy, yz = dy * dz,
+                       zz = dz * dz;
+          const double ox = o[0] * xx + o[3] * yy + o[5] * zz +
+              2.0 * (o[1] * xy + o[2] * xz + o[4] * yz);
+          const double oy = o[1] * xx + o[6] * yy + o[8] * zz +
+              2.0 * (o[3] * xy + o[4] * xz + o[7] * yz);
+          const double oz = o[2] * xx + o[7] * yy + o[9] * zz +
+              2.0 * (o[4] * xy + o[5] * xz + o[8] * yz);
+          const double orrr = dx * ox + dy * oy + dz * oz;
+          radial -= 17.5 * orrr * rinv7 * rinv2;
+          ex += 7.5 * ox * rinv7;
+          ey += 7.5 * oy * rinv7;
+          ez += 7.5 * oz * rinv7;
+          p += 2.5 * orrr * rinv7;
+        }
+      }
+      ax += radial * dx + ex;
+      ay += radial * dy + ey;
+      az += radial * dz + ez;
+      ph -= p;
+    }
+    acc[3 * k] = gconst * ax;
+    acc[3 * k + 1] = gconst * ay;
+    acc[3 * k + 2] = gconst * az;
+    phi[k] = gconst * ph;
+    npp += np;
+    npc += nc;
+  }
+}
+
+/* ---------------------------------------------------------------------- */
+
+void FixGravityTree::eval_direct(double &npp)
+{
+  px.assign(ntotal, 0.0);
+  py.assign(ntotal, 0.0);
+  pz.assign(ntotal, 0.0);
+  pmass.assign(gm.begin(), gm.end());
+  for (int j = 0; j < ntotal; ++j) {
+    px[j] = gx[3 * j];
+    py[j] = gx[3 * j + 1];
+    pz[j] = gx[3 * j + 2];
+  }
+  clist.clear();
+  double npc = 0.0;
+  eval_targets<0>(0, ntotal, npp, npc);
+}
+
+/* ---------------------------------------------------------------------- */
+
+void FixGravityTree::evaluate()
+{
+  const double t0 = MPI_Wtime();
+  gather();
+  if (mode == TREE) build_tree();
+
+  // tree order -> index into my list of group atoms (or -1)
+  const int lo = displs[comm->me], hi = lo + counts[comm->me];
+  owned.assign(ntotal, -1);
+  for (int j = 0; j < ntotal; ++j) {
+    const int g = gsrc[tperm[j]];
+    if (g >= lo && g < hi) owned[j] = g - lo;
+  }
+
+  double npp = 0.0, npc = 0.0;
+  if (mode == TREE) {
+    compute_moments();
+    const int ng = static_cast<int>(groups.size());
+    for (int g = 0; g < ng; ++g) {
+      const Cell &c = cells[groups[g]];
+      bool any = false;
+      for (int j = c.first; j < c.first + c.count && !any; ++j) any = owned[j] >= 0;
+      if (!any) continue;
+      walk_group(g);
+      if (order == 3)
+        eval_targets<3>(c.first, c.count, npp, npc);
+      else if (order == 2)
+        eval_targets<2>(c.first, c.count, npp, npc);
+      else
+        eval_targets<0>(c.first, c.count, npp, npc);
+    }
+  } else {
+    cells.clear();
+    depth = 0;
+    eval_direct(npp);
+  }
+
+  const double *rmass = atom->rmass;
+  const double *tmass = atom->mass;
+  const int *type = atom->type;
+  double elocal = 0.0;
+  for (size_t k = 0; k < mine.size(); ++k) {
+    const int i = mine[k];
+    elocal += 0.5 * (rmass ? rmass[i] : tmass[type[i]]) * phi[k];
+  }
+  const double tlocal = MPI_Wtime() - t0;
+
+  double in[4] = {elocal, npp, npc, tlocal}, out[4];
+  MPI_Allreduce(in, out, 4, MPI_DOUBLE, MPI_SUM, world);
+  energy = out[0];
+  const double nn = ntotal > 0 ? (double) ntotal : 1.0;
+  inter_pp = out[1] / nn;
+  inter_pc = out[2] / nn;
+  time_last = out[3] / comm->nprocs;    // mean over ranks
+  time_total += time_last;
+  nevals += 1.0;
+  ncells_out = (double) cells.size();
+  treedepth_out = (double) depth;
+  last_refresh = update->ntimestep;
+  energy_step = -1;
+  energy_corr_step = -1;
+
+  if (refresh_every > 1) store_field();
+  else field_valid = false;
+}
+
+/* ----------------------------------------------------------------------
+   keep the field of every group atom (by ID) for the steps until the next refresh; atoms may
+   change ranks in between, so every rank keeps all of it
+------------------------------------------------------------------------- */
+
+void FixGravityTree::store_field()
+{
+  const int nprocs = comm->nprocs;
+  const int n = static_cast<int>(mine.size());
+  std::vector<double> send(4 * (size_t) n);
+  for (int k = 0; k < n; ++k) {
+    send[4 * k] = acc[3 * k];
+    send[4 * k + 1] = acc[3 * k + 1];
+    send[4 * k + 2] = acc[3 * k + 2];
+    send[4 * k + 3] = phi[k];
+  }
+  std::vector<int> c4(nprocs), d4(nprocs);
+  for (int p = 0; p < nprocs; ++p) {
+    c4[p] = 4 * counts[p];
+    d4[p] = 4 * displs[p];
+  }
+  std::vector<double> recv(4 * (size_t) ntotal);
+  MPI_Allgatherv(send.data(), 4 * n, MPI_DOUBLE, recv.data(), c4.data(), d4.data(), MPI_DOUBLE,
+                 world);
+  facc.resize(3 * (size_t) ntotal);
+  fphi.resize(ntotal);
+  fx0.resize(3 * (size_t) ntotal);
+  for (int s = 0; s < ntotal; ++s) {
+    const double *r = &recv[4 * (size_t) gsrc[s]];
+    facc[3 * s] = r[0];
+    facc[3 * s + 1] = r[1];
+    facc[3 * s + 2] = r[2];
+    fphi[s] = r[3];
+  }
+  for (int j = 0; j < ntotal; ++j) {
+    const int s = tperm[j];
+    for (int d = 0; d < 3; ++d) fx0[3 * s + d] = gx[3 * j + d];
+  }
+  field_valid = true;
+}
+
+/* ----------------------------------------------------------------------
+   between refreshes: look up the stored field by atom ID; false (on every rank) if any group
+   atom is unknown or the group changed size, and the caller then recomputes
+------------------------------------------------------------------------- */
+
+bool FixGravityTree::reuse_field()
+{
+  find_mine();
+  double **x = atom->x;
+  const double *rmass = atom->rmass;
+  const double *tmass = atom->mass;
+  const int *type = atom->type;
+  const tagint *tag = atom->tag;
+  double corr = 0.0;
+  int missing = 0;
+  const int n = static_cast<int>(mine.size());
+  for (int k = 0; k < n; ++k) {
+    const int i = mine[k];
+    const double t = (double) tag[i];
+    const auto it = std::lower_bound(stag.begin(), stag.end(), t);
+    if (it == stag.end() || *it != t) {
+      ++missing;
+      continue;
+    }
+    const size_t s = it - stag.begin();
+    for (int d = 0; d < 3; ++d) acc[3 * k + d] = facc[3 * s + d];
+    phi[k] = fphi[s];
+    const double m = rmass ? rmass[i] : tmass[type[i]];
+    // U(x) ~ U(x0) - sum m a(x0) . (x - x0): energy consistent with the frozen field
+    for (int d = 0; d < 3; ++d) corr -= m * facc[3 * s + d] * (x[i][d] - fx0[3 * s + d]);
+  }
+  int in[2] = {missing, n}, out[2];
+  MPI_Allreduce(in, out, 2, MPI_INT, MPI_SUM, world);
+  if (out[0] > 0 || out[1] != ntotal) return false;
+  energy_corr_local = corr;
+  energy_corr_step = update->ntimestep;
+  return true;
+}
+
+/* ---------------------------------------------------------------------- */
+
+double FixGravityTree::current_energy()
+{
+  const bigint step = update->ntimestep;
+  if (step == last_refresh || energy_corr_step != step) return energy;
+  if (energy_step != step) {
+    double c = 0.0;
+    MPI_Allreduce(&energy_corr_local, &c, 1, MPI_DOUBLE, MPI_SUM, world);
+    energy_now = energy + c;
+    energy_step = step;
+  }
+  return energy_now;
+}
+
+/* ---------------------------------------------------------------------- */
+
+double FixGravityTree::compute_scalar()
+{
+  return current_energy();
+}
+
+/* ---------------------------------------------------------------------- */
+
+double FixGravityTree::compute_vector(int n)
+{
+  switch (n) {
+    case 0:
+      return current_energy();
+    case 1:
+      return time_last;
+    case 2:
+      return time_total;
+    case 3:
+      return nevals;
+    case 4:
+      return ncells_out;
+    case 5:
+      return treedepth_out;
+    case 6:
+      return inter_pp + inter_pc;
+    case 7:
+      return inter_pp;
+    case 8:
+      return inter_pc;
+    case 9:
+      return (double) ntotal;
+    default:
+      return 0.0;
+  }
+}
+
+/* ----------------------------------------------------------------------
+   restart: the schedule and, with every > 1, the stored field, so a restarted run reuses the
+   same forces as an uninterrupted one
+------------------------------------------------------------------------- */
+
+void FixGravityTree::write_restart(FILE *fp)
+{
+  if (comm->me != 0) return;
+  const bool keep = field_valid && refresh_every > 1;
+  const size_t nf = keep ? (size_t) ntotal : 0;
+  std::vector<double> list;
+  list.reserve(9 + 8 * nf);
+  list.push_back(RESTART_VERSION);
+  list.push_back((double) last_refresh);
+  list.push_back(energy);
+  list.push_back(com_all[0]);
+  list.push_back(com_all[1]);
+  list.push_back(com_all[2]);
+  list.push_back(time_total);
+  list.push_back(nevals);
+  list.push_back((double) nf);
+  if (keep) {
+    list.insert(list.end(), stag.begin(), stag.end());
+    list.insert(list.end(), facc.begin(), facc.end());
+    list.insert(list.end(), fphi.begin(), fphi.end());
+    list.insert(list.end(), fx0.begin(), fx0.end());
+  }
+  const int size = static_cast<int>(list.size() * sizeof(double));
+  fwrite(&size, sizeof(int), 1, fp);
+  fwrite(list.data(), sizeof(double), list.size(), fp);
+}
+
+void FixGravityTree::restart(char *buf)
+{
+  const auto *list = reinterpret_cast<const double *>(buf);
+  if (list[0] != RESTART_VERSION)
+    error->all(FLERR, "fix gravity/tree: restart record version {} is not {}; re-create the "
+               "restart file with this version", list[0], RESTART_VERSION);
+  last_refresh = (bigint) list[1];
+  energy = list[2];
+  com_all[0] = list[3];
+  com_all[1] = list[4];
+  com_all[2] = list[5];
+  time_total = list[6];
+  nevals = list[7];
+  const size_t nf = (size_t) list[8];
+  field_valid = nf > 0;
+  if (field_valid) {
+    ntotal = static_cast<int>(nf);
+    const double *p = list + 9;
+    stag.assign(p, p + nf);
+    p += nf;
+    facc.assign(p, p + 3 * nf);
+    p += 3 * nf;
+    fphi.assign(p, p + nf);
+    p += nf;
+    fx0.assign(p, p + 3 * nf);
+  }
+}
+
+/* ---------------------------------------------------------------------- */
+
+double FixGravityTree::memory_usage()
+{
+  double bytes = 0.0;
+  bytes += sizeof(double) * (stag.capacity() + gx.capacity() + gm.capacity() + facc.capacity() +
+                             fphi.capacity() + fx0.capacity() + acc.capacity() + phi.capacity() +
+                             gcentre.capacity());
+  bytes += sizeof(int) * (gsrc.capacity() + tperm.capacity() + owned.capacity() +
+                          mine.capacity() + groups.capacity());
+  bytes += sizeof(Cell) * cells.capacity() + sizeof(Moments) * moments.capacity();
+  bytes += sizeof(double) * (px.capacity() * 4 + clist.capacity());
+  return bytes;
+}

@@ -26,7 +26,7 @@ def contact_dump_lines(every: int, fname: str = "contacts.dump") -> str:
     idx = " ".join(f"c_cc[{k + 1}]" for k in range(len(CONTACT_COLS)))
     return (f"compute cc all rubble/contacts\n"
             f"dump dc all local {every} {fname} {idx}\n"
-            f"dump_modify dc colname {' '.join(f'{k + 1} {c}' for k, c in enumerate(CONTACT_COLS))}\n"
+            f"dump_modify dc {' '.join(f'colname {k + 1} {c}' for k, c in enumerate(CONTACT_COLS))}\n"
             f"dump_modify dc format float %.17g\n")
 
 
@@ -109,3 +109,356 @@ run {nsteps}
         print(f"r2={r2} vrel={vrel} e={e:.6f} dur/tau={(t_out - t_in) / tau:.6f}")
         assert e == pytest.approx(eps, rel=5e-3), f"restitution at vrel={vrel}"
         assert t_out - t_in == pytest.approx(tau, rel=1e-2), f"duration at vrel={vrel}"
+
+
+# --------------------------------------------------------------------------- 2-4. caps, stiffness
+
+def kinematic_pair(tmp_path, r, delta, kn, mu_s, beta, vel=(0, 0, 0), omega=(0, 0, 0),
+                   nsteps=2000, dt=1e-6, every=10, extra_coeff=""):
+    """Two spheres held at a fixed overlap along x (no integrator), sphere 2 given a
+    prescribed velocity and spin; returns the contact records over time."""
+    script = header(box=1.0) + f"""
+create_atoms 1 single {-r} 0 0
+create_atoms 1 single {r - delta} 0 0
+set group all diameter {2 * r} density {RHO}
+set atom 2 vx {vel[0]} vy {vel[1]} vz {vel[2]} omega {omega[0]} {omega[1]} {omega[2]}
+pair_style rubble dt_stop 0 dt_warn 0
+pair_coeff * * kn {kn} mu_s {mu_s} beta {beta} c 0 {extra_coeff}
+neighbor {0.2 * r} bin
+timestep {dt}
+{contact_dump_lines(every)}
+run {nsteps}
+"""
+    run_lammps(script, tmp_path)
+    frames = read_dump(tmp_path / "contacts.dump")
+    t = np.array([f.timestep for f in frames]) * dt
+    rec = np.array([f.data[0] for f in frames])
+    return t, {c: rec[:, k] for k, c in enumerate(CONTACT_COLS)}
+
+
+def test_sliding_cap_and_spring(tmp_path):
+    r, delta, kn, mu = 0.01, 1e-4, 1e6, 0.4
+    ks = 2.0 / 7.0 * kn
+    v0 = 0.1
+    t, c = kinematic_pair(tmp_path, r, delta, kn, mu, 0.0, vel=(0, v0, 0), nsteps=3000)
+    fn = c["fn"]
+    assert np.allclose(fn, kn * delta, rtol=1e-12)
+    ft = np.hypot(c["fty"], c["ftz"])
+    cap = mu * kn * delta
+    # sticking: spring force grows as k_S v0 t (plus the constant dashpot term)
+    stick = ft < 0.9 * cap
+    slope = np.polyfit(t[stick][2:], ft[stick][2:], 1)[0]
+    assert slope == pytest.approx(ks * v0, rel=1e-6)
+    # sliding: capped at mu_S |F_N|, flagged
+    slide = c["slide"] > 0
+    assert slide.sum() > 10
+    assert np.allclose(ft[slide], cap, rtol=5e-3)
+    assert np.all(ft <= cap * (1 + 1e-12))
+    # the tangential force on sphere 1 points along the motion of sphere 2
+    assert np.all(c["fty"][1:] > 0)
+
+
+def test_rolling_stiffness_and_cap(tmp_path):
+    r, delta, kn, mu, beta = 0.01, 1e-4, 1e6, 0.5, 0.5
+    R = r / 2
+    kr = kn * (beta * R) ** 2
+    w0 = 50.0
+    t, c = kinematic_pair(tmp_path, r, delta, kn, mu, beta, omega=(0, 0, w0), nsteps=4000,
+                          extra_coeff="mu_s 1e6")
+    m = c["mrz"]
+    assert np.allclose(c["mrx"], 0, atol=1e-14) and np.allclose(c["mry"], 0, atol=1e-14)
+    cap = 1.3 * beta * R * kn * delta
+    stick = np.abs(m) < 0.9 * cap
+    slope = np.polyfit(t[stick][2:], m[stick][2:], 1)[0]
+    assert slope == pytest.approx(kr * w0, rel=1e-6)
+    roll = c["roll"] > 0
+    assert roll.sum() > 10
+    assert np.allclose(np.abs(m[roll]), cap, rtol=1e-9)
+    # below the cap the dashpot C_R w_R adds to the spring; the spring itself never exceeds it
+    le = math.log(0.55)
+    cr = -2 * le * math.sqrt(mass(r) / 2 * kn / (math.pi**2 + le * le)) * (beta * R) ** 2
+    assert np.all(np.abs(m) - cr * w0 <= cap * (1 + 1e-9))
+
+
+def test_twisting_stiffness_and_cap(tmp_path):
+    r, delta, kn, mu, beta = 0.01, 1e-4, 1e6, 0.5, 0.5
+    R = r / 2
+    ks = 2.0 / 7.0 * kn
+    kt = 2 * ks * (beta * R) ** 2
+    w0 = 50.0
+    t, c = kinematic_pair(tmp_path, r, delta, kn, mu, beta, omega=(w0, 0, 0), nsteps=4000)
+    m = c["mtx"]
+    cap = 1.05 * beta * R * mu * kn * delta
+    stick = np.abs(m) < 0.9 * cap
+    slope = np.polyfit(t[stick][2:], m[stick][2:], 1)[0]
+    assert slope == pytest.approx(kt * w0, rel=1e-6)
+    tw = c["twist"] > 0
+    assert tw.sum() > 10
+    assert np.allclose(np.abs(m[tw]), cap, rtol=1e-9)
+    # spinning about n loads neither the sliding nor the rolling spring
+    assert np.allclose(c["mrx"], 0, atol=1e-15) and np.allclose(c["fty"], 0, atol=1e-15)
+
+
+def test_stick_oscillation_frequency(tmp_path):
+    """Sphere 2 pressed on a frozen sphere 1 and nudged sideways oscillates at
+    omega^2 = k_S (1/m + l^2/I) while it sticks (rolling and twisting off)."""
+    r, kn = 0.01, 1e6
+    ks = 2.0 / 7.0 * kn
+    m = mass(r)
+    I = 0.4 * m * r * r
+    F = 2.0
+    delta = F / kn
+    l = r - delta / 2
+    w_expect = math.sqrt(ks * (1.0 / m + l * l / I))
+    period = 2 * math.pi / w_expect
+    dt = period / 400
+    script = header(box=1.0) + f"""
+create_atoms 1 single {-r} 0 0
+create_atoms 1 single {r - delta} 0 0
+set group all diameter {2 * r} density {RHO}
+set atom 2 vy 1e-4
+group one id 1
+group two id 2
+pair_style rubble
+pair_coeff * * kn {kn} mu_s 10 beta 0 c 0 eps_n 0.3 eps_s 1.0
+neighbor {0.2 * r} bin
+timestep {dt}
+fix push two addforce {-F} 0 0
+fix f1 one freeze
+fix 1 two nve/sphere
+{contact_dump_lines(1)}
+run {int(6 * period / dt)}
+"""
+    run_lammps(script, tmp_path)
+    frames = read_dump(tmp_path / "contacts.dump")
+    fty = np.array([f["fty"][0] for f in frames])
+    tt = np.array([f.timestep for f in frames]) * dt
+    s = np.sign(fty)
+    idx = np.nonzero(s[1:] * s[:-1] < 0)[0]
+    tc = tt[idx] - fty[idx] * (tt[idx + 1] - tt[idx]) / (fty[idx + 1] - fty[idx])
+    measured = 2 * np.mean(np.diff(tc))
+    assert measured == pytest.approx(period, rel=5e-3)
+
+
+# --------------------------------------------------------------------------- 5. cohesion
+
+def test_cohesion_pull_off_and_recontact(tmp_path):
+    r, kn, beta, coh = 0.01, 1e6, 0.5, 1.0e5
+    R = r / 2
+    area = 4 * (beta * R) ** 2
+    fc = coh * area
+    m = mass(r)
+    tau = tau_of(m / 2, kn, 0.55)
+    dt = tau / 50
+    t_ramp = 600 * tau
+    rate = 1.25 * fc / t_ramp
+    n1 = int(t_ramp / dt)
+    d0 = fc / kn
+    script = header(box=1.0) + f"""
+create_atoms 1 single {-r + d0 / 2} 0 0
+create_atoms 1 single {r - d0 / 2} 0 0
+set group all diameter {2 * r} density {RHO}
+group one id 1
+group two id 2
+pair_style rubble
+pair_coeff * * kn {kn} mu_s 0.5 beta {beta} c {coh}
+neighbor {0.5 * r} bin
+timestep {dt}
+fix 1 all nve/sphere
+variable F equal {rate}*elapsed*dt
+variable mF equal -v_F
+fix pull2 two addforce v_F 0 0
+fix pull1 one addforce v_mF 0 0
+variable x1 equal x[1]
+variable x2 equal x[2]
+thermo_style custom step v_x1 v_x2 v_F
+thermo_modify line yaml format float %.17g
+thermo 5
+{contact_dump_lines(5)}
+run {n1}
+# push them back together: cohesion must act again on re-contact
+unfix pull1
+unfix pull2
+velocity all set 0 0 0
+fix push2 two addforce {-0.2 * fc} 0 0
+fix push1 one addforce {0.2 * fc} 0 0
+run {int(4000 * tau / dt)}
+"""
+    run_lammps(script, tmp_path, timeout=900)
+    th = read_thermo_yaml(tmp_path / "log.lammps")
+    first = th[0]
+    d = first["v_x2"] - first["v_x1"]
+    apart = np.nonzero(d > 2 * r)[0]
+    assert len(apart), "the spheres never separated"
+    k = apart[0]
+    assert np.all(d[k:] > 2 * r), "separated spheres touched again while pulled apart"
+    f_sep = first["v_F"][k]
+    assert f_sep == pytest.approx(fc, rel=1e-2)
+    frames = read_dump(tmp_path / "contacts.dump")
+    during = [f for f in frames if f.timestep <= first["Step"][k - 1] and len(f)]
+    sn = np.array([f["sn"][0] for f in during])
+    assert sn.min() == pytest.approx(-coh, rel=1e-2)
+    coh_part = np.array([f["fn"][0] - f["fn_tot"][0] for f in during])
+    assert np.allclose(coh_part, fc, rtol=1e-12)
+    # after separation: no contact records until they are pushed back
+    step_apart = first["Step"][k]
+    between = [f for f in frames if step_apart < f.timestep <= first["Step"][-1]]
+    assert all(len(f) == 0 for f in between)
+    # re-contact under a push of 0.2 F_C: cohesion present again, and the pair ends bonded
+    second = th[1]
+    d2 = second["v_x2"] - second["v_x1"]
+    assert d2[-1] < 2 * r
+    later = [f for f in frames if f.timestep > second["Step"][0] and len(f)]
+    assert later, "no contact after pushing the spheres together again"
+    assert np.allclose([f["fn"][0] - f["fn_tot"][0] for f in later], fc, rtol=1e-12)
+    # at rest the spring carries cohesion plus push: k_N delta = 1.2 F_C
+    assert later[-1]["overlap"][0] * kn == pytest.approx(1.2 * fc, rel=2e-2)
+
+
+# --------------------------------------------------------------------------- 6. objectivity
+
+def test_rigid_rotation_loads_no_spring(tmp_path):
+    r, kn = 0.01, 1e6
+    # a hexagonal cluster: centre plus six neighbours, all overlapping by 0.5%
+    s = 2 * r * 0.995
+    pos = [(0, 0, 0)] + [(s * math.cos(k * math.pi / 3), s * math.sin(k * math.pi / 3), 0)
+                         for k in range(6)]
+    atoms = "\n".join(f"create_atoms 1 single {x + 0.013} {y - 0.007} {z + 0.002}"
+                      for x, y, z in pos)
+    period = 0.01
+    dt = period / 20000
+    script = header(box=1.0) + atoms + f"""
+set group all diameter {2 * r} density {RHO}
+pair_style rubble dt_stop 0 dt_warn 0
+pair_coeff * * kn {kn} mu_s 0.5 beta 0.7 c 1000
+neighbor {0.2 * r} bin
+timestep {dt}
+fix spin all move rotate 0.004 -0.002 0.001 0.3 -0.5 0.8 {period}
+{contact_dump_lines(2000)}
+run 20000
+"""
+    run_lammps(script, tmp_path)
+    frames = read_dump(tmp_path / "contacts.dump")
+    assert len(frames) == 11 and all(len(f) == 12 for f in frames)
+    for f in frames:
+        fn = f["fn"]
+        ft = np.sqrt(f["ftx"] ** 2 + f["fty"] ** 2 + f["ftz"] ** 2)
+        mr = np.sqrt(f["mrx"] ** 2 + f["mry"] ** 2 + f["mrz"] ** 2)
+        mt = np.sqrt(f["mtx"] ** 2 + f["mty"] ** 2 + f["mtz"] ** 2)
+        lever = 0.7 * r / 2
+        assert np.all(ft / fn < 1e-9)
+        assert np.all(mr / (lever * fn) < 1e-9)
+        assert np.all(mt / (lever * fn) < 1e-9)
+        assert np.allclose(fn, kn * 0.01 * r, rtol=1e-6)
+
+
+def rotation_matrix(axis, angle):
+    a = np.asarray(axis, float) / np.linalg.norm(axis)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K
+
+
+def test_same_contact_in_rotated_translated_frame(tmp_path):
+    """Two copies of one sliding, rolling, twisting contact, the second rotated and translated:
+    after 400 steps of motion their forces and torques agree after rotating back."""
+    r1, r2, kn = 0.01, 0.015, 1e6
+    Q = rotation_matrix((0.3, -0.7, 0.5), 1.234)
+    shift = np.array([0.4, -0.3, 0.25])
+    xa = np.array([[0.0, 0.0, 0.0], [r1 + r2 - 2e-4, 3e-4, -2e-4]])
+    va = np.array([[0.01, -0.02, 0.005], [-0.03, 0.02, 0.01]])
+    wa = np.array([[3.0, -1.0, 2.0], [-2.0, 4.0, 1.0]])
+    lines = []
+    for copy in range(2):
+        for k in range(2):
+            x = xa[k] if copy == 0 else Q @ xa[k] + shift
+            v = va[k] if copy == 0 else Q @ va[k]
+            w = wa[k] if copy == 0 else Q @ wa[k]
+            aid = 2 * copy + k + 1
+            lines.append(f"create_atoms 1 single {x[0]:.17g} {x[1]:.17g} {x[2]:.17g}")
+            lines.append(f"set atom {aid} diameter {2 * (r1 if k == 0 else r2)} density {RHO}")
+            lines.append(f"set atom {aid} vx {v[0]:.17g} vy {v[1]:.17g} vz {v[2]:.17g} "
+                         f"omega {w[0]:.17g} {w[1]:.17g} {w[2]:.17g}")
+    script = header(box=1.0) + "\n".join(lines) + f"""
+pair_style rubble
+pair_coeff * * kn {kn} mu_s 0.3 beta 0.6 c 2000
+neighbor 0.002 bin
+timestep 2e-7
+fix 1 all nve/sphere
+dump d all custom 400 atoms.dump id x y z fx fy fz tqx tqy tqz
+dump_modify d format float %.17g
+run 400
+"""
+    run_lammps(script, tmp_path)
+    f = read_dump(tmp_path / "atoms.dump")[-1]
+    F = f.columns_of("fx", "fy", "fz")
+    T = f.columns_of("tqx", "tqy", "tqz")
+    assert np.linalg.norm(F[0]) > 0
+    for k in range(2):
+        assert np.allclose(Q @ F[k], F[2 + k], rtol=0, atol=1e-9 * np.abs(F).max())
+        assert np.allclose(Q @ T[k], T[2 + k], rtol=0, atol=1e-9 * np.abs(T).max())
+
+
+# --------------------------------------------------------------------------- 7. energy
+
+def gas_script(eps, mu, nsteps, seed=4321, steps_per_tau=100, every=50):
+    r, kn = 0.01, 1e4
+    m = mass(r)
+    tau = tau_of(m / 2, kn, eps)
+    dt = tau / steps_per_tau
+    return f"""
+units si
+atom_style sphere
+boundary p p p
+newton off
+comm_modify vel yes
+region box block 0 0.12 0 0.12 0 0.12
+create_box 1 box
+create_atoms 1 random 40 {seed} box overlap {2.05 * r} maxtry 1000
+set group all diameter {2 * r} density {RHO}
+velocity all create 1.0 {seed} loop geom
+variable vx atom 0.1*sin(id*12.9898)
+variable vy atom 0.1*cos(id*78.233)
+variable vz atom 0.1*sin(id*37.719+1.0)
+variable wz atom 5.0*cos(id*3.3)
+set group all vx v_vx vy v_vy vz v_vz omega 0 0 v_wz
+pair_style rubble
+pair_coeff * * kn {kn} mu_s {mu} beta 0.5 c 0 eps_n {eps} eps_s {eps} mu_r {mu} mu_t {mu}
+neighbor 0.004 bin
+timestep {dt}
+fix 1 all nve/sphere
+compute rot all erotate/sphere
+{contact_dump_lines(every)}
+variable etot equal ke+c_rot+pe
+thermo_style custom step ke c_rot pe v_etot c_cc
+thermo_modify line yaml format float %.17g norm no
+thermo {every}
+run {nsteps}
+"""
+
+
+def test_energy_conserved_without_damping(tmp_path):
+    """With eps = 1 and no cap reached the springs are conservative; the only loss is the
+    spring energy the model erases when a contact ends, which the pair tallies (c_cc)."""
+    # the residual is first order in dt (5.3e-4 at tau/100, 7.1e-5 at tau/800)
+    run_lammps(gas_script(1.0, 1e6, 320000, steps_per_tau=800, every=400), tmp_path)
+    th = read_thermo_yaml(tmp_path / "log.lammps")[-1]
+    e = th["v_etot"] + th["c_cc"]
+    assert np.max(np.abs(e - e[0])) / e[0] < 1e-4
+    # the erased part is real, and small against the kinetic energy
+    assert 0 < th["c_cc"][-1] < 0.5 * e[0]
+    # many collisions, with springs loaded
+    frames = read_dump(tmp_path / "contacts.dump")
+    touching = sum(len(f) for f in frames)
+    assert touching > 300
+    assert np.max(th["PotEng"]) > 0
+
+
+def test_energy_never_increases_with_damping(tmp_path):
+    run_lammps(gas_script(0.55, 0.5, 40000), tmp_path)
+    th = read_thermo_yaml(tmp_path / "log.lammps")[-1]
+    e = th["v_etot"]
+    assert e[-1] < 0.9 * e[0]
+    # between contacts (no spring loaded anywhere) the energy can only have gone down
+    free = th["PotEng"] == 0
+    assert free.sum() > 50
+    assert np.all(np.diff(e[free]) <= 1e-12 * e[0])

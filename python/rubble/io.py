@@ -84,7 +84,9 @@ def read_thermo_yaml(path: os.PathLike | str) -> List[ThermoRun]:
                         arr = np.array(rows, dtype=float)
                         runs.append(ThermoRun(list(doc["keywords"]), arr))
                 continue
-            block.append(s)
+            # LAMMPS may print warnings inside a thermo block; keep only YAML lines.
+            if s.startswith(("keywords:", "data:", "  - ", "- ", "#")) or s.startswith("  "):
+                block.append(s)
     return runs
 
 

@@ -8,6 +8,7 @@
      21 A_eff  22 S_N = fn_tot / A_eff  23 sliding  24 rolling  25 twisting (1 if capped)
      26-28 total contact force on id1
    Per-atom vector: number of contacts of each atom in the group.
+   Global scalar: elastic energy erased with the springs of contacts that ended (J, cumulative).
 ------------------------------------------------------------------------- */
 
 #include "compute_rubble_contacts.h"
@@ -35,6 +36,8 @@ ComputeRubbleContacts::ComputeRubbleContacts(LAMMPS *lmp, int narg, char **arg) 
   size_local_cols = PairRubble::NRECORD;
   peratom_flag = 1;
   size_peratom_cols = 0;
+  scalar_flag = 1;
+  extscalar = 1;
   timeflag = 1;    // pair rubble records contacts on the steps this compute is invoked on
   array_local = nullptr;
   vector_atom = nullptr;
@@ -107,6 +110,15 @@ void ComputeRubbleContacts::compute_peratom()
   const int *mask = atom->mask;
   for (int i = 0; i < atom->nlocal; ++i)
     vector_atom[i] = (store && (mask[i] & groupbit)) ? store->npartner[i] : 0.0;
+}
+
+/* ---------------------------------------------------------------------- */
+
+double ComputeRubbleContacts::compute_scalar()
+{
+  invoked_scalar = update->ntimestep;
+  scalar = pair->erased_energy();
+  return scalar;
 }
 
 /* ---------------------------------------------------------------------- */

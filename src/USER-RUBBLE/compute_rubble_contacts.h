@@ -17,6 +17,7 @@ class ComputeRubbleContacts : public Compute {
   void init() override;
   void compute_local() override;
   void compute_peratom() override;
+  double compute_scalar() override;
   double memory_usage() override;
 
  private:

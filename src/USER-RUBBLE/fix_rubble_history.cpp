@@ -137,6 +137,17 @@ void FixRubbleHistory::remove(int i, tagint t)
 
 /* ---------------------------------------------------------------------- */
 
+bool FixRubbleHistory::take(int i, tagint t, double *out)
+{
+  const double *h = find(i, t);
+  if (!h) return false;
+  for (int s = 0; s < nhist; ++s) out[s] = h[s];
+  remove(i, t);
+  return true;
+}
+
+/* ---------------------------------------------------------------------- */
+
 void FixRubbleHistory::clear_all()
 {
   for (int i = 0; i < nmax; ++i) npartner[i] = 0;

@@ -53,6 +53,8 @@ class FixRubbleHistory : public Fix {
   // Find or create (zeroed) the entry; `fresh` tells whether it was created.
   double *find_or_add(int i, tagint t, bool &fresh);
   void remove(int i, tagint t);
+  // Remove the entry and copy its history to `out` (NHIST values); false if there was none.
+  bool take(int i, tagint t, double *out);
   void save_forces(int nlocal, double **f, double **torque, double **x, bigint step);
   bool saved_forces_match(int nlocal, double **x, bigint step) const;
   void restore_forces(int nlocal, double **f, double **torque) const;

@@ -31,7 +31,7 @@ PairRubble::PairRubble(LAMMPS *lmp) :
     Pair(lmp), params(nullptr), maxrad(nullptr), minmass(nullptr), tau_min(0.0), tau_kn(0.0),
     overlap_warn(0.03), overlap_stop(0.10), dt_warn_steps(30.0), dt_stop_steps(10.0),
     check_every(1), overlap_warned(0), fix_history(nullptr),
-    records_at(-1)
+    records_at(-1), erased_local(0.0)
 {
   single_enable = 0;          // forces depend on contact history
   restartinfo = 1;
@@ -383,8 +383,13 @@ void PairRubble::compute(int eflag, int vflag)
       if (rsq >= radsum * radsum) {
         // Not touching: a contact that existed has just ended; erase its history.
         if (store->npartner[i]) {
-          store->remove(i, tag[j]);
-          if (j < nlocal) store->remove(j, tag[i]);
+          double h[NHIST];
+          if (store->take(i, tag[j], h)) {
+            if (j < nlocal) store->remove(j, tag[i]);
+            // count each ended contact once: on the processor of its smaller id if it straddles
+            if (j < nlocal || tag[i] < tag[j])
+              erased_local += spring_energy(params[itype][type[j]], ri, radius[j], h);
+          }
         }
         continue;
       }
@@ -492,6 +497,15 @@ void PairRubble::compute(int eflag, int vflag)
   if (record) records_at = step;
 
   if (setup || step % check_every == 0) check_run_state(maxratio, kn_needed, nonfinite);
+}
+
+/* ---------------------------------------------------------------------- */
+
+double PairRubble::erased_energy()
+{
+  double all = 0.0;
+  MPI_Allreduce(&erased_local, &all, 1, MPI_DOUBLE, MPI_SUM, world);
+  return all;
 }
 
 /* ----------------------------------------------------------------------

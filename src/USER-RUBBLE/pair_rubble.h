@@ -46,6 +46,10 @@ class PairRubble : public Pair {
   bigint records_step() const { return records_at; }
   class FixRubbleHistory *history() const { return fix_history; }
 
+  // Elastic energy left in the sliding, rolling and twisting springs of contacts that ended
+  // (the model erases history at separation), summed over all processors since the pair began.
+  double erased_energy();
+
   // Smallest collision time over type pairs (lightest atoms of each type), for checks and docs.
   double min_collision_time() const { return tau_min; }
 
@@ -68,6 +72,7 @@ class PairRubble : public Pair {
   std::vector<class Compute *> contacts_computes;
   std::vector<double> records;
   bigint records_at;
+  double erased_local;
 
   void allocate();
   void set_params(int, int, const RubbleContact::Params &);

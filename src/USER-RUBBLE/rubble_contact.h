@@ -272,6 +272,19 @@ inline double cohesion_area(double beta, double R)
   return 4.0 * br * br;
 }
 
+// Elastic energy held by the sliding, rolling and twisting springs of a stored history.
+inline double spring_energy(const Params &p, double ra, double rb, const double *hist)
+{
+  double e = 0.5 * p.ks * dot3(hist + H_SLIDE, hist + H_SLIDE);
+  if (p.rolling) {
+    const double br = p.beta * ra * rb / (ra + rb);
+    const double br2 = br * br;
+    e += 0.5 * p.kn * br2 * dot3(hist + H_ROLL, hist + H_ROLL);
+    e += p.ks * br2 * hist[H_TWIST] * hist[H_TWIST];
+  }
+  return e;
+}
+
 // ---------------------------------------------------------------------- one whole contact
 
 struct Result {

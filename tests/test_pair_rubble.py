@@ -448,8 +448,8 @@ def test_energy_conserved_without_damping(tmp_path):
     assert 0 < th["c_cc"][-1] < 0.5 * e[0]
     # many collisions, with springs loaded
     frames = read_dump(tmp_path / "contacts.dump")
-    touching = sum(len(f) for f in frames)
-    assert touching > 300
+    pairs = {(int(a), int(b)) for f in frames for a, b in zip(f["id1"], f["id2"])}
+    assert len(pairs) > 40
     assert np.max(th["PotEng"]) > 0
 
 
@@ -462,3 +462,156 @@ def test_energy_never_increases_with_damping(tmp_path):
     free = th["PotEng"] == 0
     assert free.sum() > 50
     assert np.all(np.diff(e[free]) <= 1e-12 * e[0])
+
+
+# --------------------------------------------------------------------------- 8. MPI, restart
+
+def packing_script(nsteps, newton="off", tail=""):
+    """500 polydisperse spheres on a slightly compressed fcc lattice, all touching, with
+    deterministic per-id velocities and spins, run with cohesion, rolling and twisting on."""
+    return f"""
+units si
+atom_style sphere
+atom_modify map array
+boundary f f f
+newton {newton}
+comm_modify vel yes
+lattice fcc 0.0283 origin 0.25 0.25 0.25
+region box block -1 6 -1 6 -1 6
+create_box 1 box
+region pack block 0 5 0 5 0 5
+create_atoms 1 region pack
+variable d atom 0.02*(1.0+0.04*sin(id*12.9898))
+set group all diameter v_d
+set group all density {RHO}
+variable vx atom 0.02*sin(id*1.7)
+variable vy atom 0.02*cos(id*2.3)
+variable vz atom 0.02*sin(id*0.7+0.3)
+variable wx atom 3.0*cos(id*0.9)
+set group all vx v_vx vy v_vy vz v_vz omega v_wx 0 0
+pair_style rubble
+pair_coeff * * kn 1e5 mu_s 0.5 beta 0.5 c 2000
+neighbor 0.004 bin
+timestep 2e-6
+fix 1 all nve/sphere
+thermo 100
+run {nsteps}
+{tail}
+"""
+
+
+def final_dump(tmp_path, name):
+    f = read_dump(tmp_path / name)[-1]
+    return f.columns_of("x", "y", "z"), f.columns_of("fx", "fy", "fz", "tqx", "tqy", "tqz")
+
+
+DUMP_LAST = ("write_dump all custom {name} id x y z fx fy fz tqx tqy tqz "
+             "modify format float %.17g")
+
+
+def test_one_and_two_ranks_agree(tmp_path):
+    # atom ids from create_atoms depend on the decomposition: make the packing once, on 1 rank
+    run_lammps(packing_script(0, tail=f"write_data {tmp_path / 'pack.data'}"), tmp_path)
+    out = {}
+    for np_ in (1, 2):
+        d = tmp_path / f"np{np_}"
+        d.mkdir()
+        script = packing_script(1000, tail=DUMP_LAST.format(name="last.dump"))
+        start = script.index("lattice fcc")
+        stop = script.index("set group all density")
+        script = script[:start] + f"read_data {tmp_path / 'pack.data'}\n" + script[stop:]
+        proc = run_lammps(script, d, nprocs=np_)
+        assert f"on {np_} procs" in proc.output
+        out[np_] = final_dump(d, "last.dump")
+    x1, f1 = out[1]
+    x2, f2 = out[2]
+    assert np.abs(f1).max() > 0
+    assert np.max(np.abs(f1 - f2)) <= 1e-10 * np.abs(f1).max()
+    assert np.max(np.abs(x1 - x2)) <= 1e-12 * np.abs(x1).max()
+
+
+def test_restart_continues_exactly(tmp_path):
+    run_lammps(packing_script(1000, tail=DUMP_LAST.format(name="straight.dump")), tmp_path)
+    straight = final_dump(tmp_path, "straight.dump")
+    run_lammps(packing_script(500, tail="write_restart half.restart"), tmp_path, name="in.a")
+    resume = f"""
+newton off
+read_restart half.restart
+comm_modify vel yes
+neighbor 0.004 bin
+fix 1 all nve/sphere
+thermo 100
+run 500
+{DUMP_LAST.format(name="resumed.dump")}
+"""
+    run_lammps(resume, tmp_path, name="in.b")
+    resumed = final_dump(tmp_path, "resumed.dump")
+    assert np.max(np.abs(straight[1] - resumed[1])) <= 1e-12 * np.abs(straight[1]).max()
+    assert np.max(np.abs(straight[0] - resumed[0])) <= 1e-12 * np.abs(straight[0]).max()
+
+
+def test_newton_on_is_refused(tmp_path):
+    proc = run_lammps(packing_script(10, newton="on"), tmp_path, check=False)
+    assert proc.returncode != 0
+    assert "requires newton_pair off" in lammps_error(proc)
+
+
+# --------------------------------------------------------------------------- 9. bad input
+
+BAD = [
+    ("pair_coeff * * kn 1e5 mu_s 0.5 beta 0.5 c 2000", "pair_coeff * * kn -1 mu_s 0.5 beta 0.5 c 0",
+     "", "kn must be > 0"),
+    ("pair_coeff * * kn 1e5 mu_s 0.5 beta 0.5 c 2000", "pair_coeff * * kn 1e5 mu_s 0.5 beta 1.5 c 0",
+     "", "beta must be in (0, 1]"),
+    ("pair_coeff * * kn 1e5 mu_s 0.5 beta 0.5 c 2000",
+     "pair_coeff * * kn 1e5 mu_s 0.5 beta 0.5 c 0 eps_n 0", "", "eps_n must be in (0, 1]"),
+    ("pair_coeff * * kn 1e5 mu_s 0.5 beta 0.5 c 2000",
+     "pair_coeff * * kn 1e5 mu_s 0.5 beta 0.5 c 0 eps_s 1.2", "", "eps_s must be in (0, 1]"),
+    ("pair_coeff * * kn 1e5 mu_s 0.5 beta 0.5 c 2000", "pair_coeff * * kn 1e5 mu_s 0.5 beta 0.5 c -3",
+     "", "cohesion c must be >= 0"),
+    ("pair_coeff * * kn 1e5 mu_s 0.5 beta 0.5 c 2000", "pair_coeff * * kn 1e5 mu_s -1 beta 0.5 c 0",
+     "", "mu_s must be >= 0"),
+    ("pair_coeff * * kn 1e5 mu_s 0.5 beta 0.5 c 2000",
+     "pair_coeff * * kn 1e5 mu_s 0.5 beta 0.5 c 0 mu_r -1", "", "mu_r must be >= 0"),
+    ("pair_coeff * * kn 1e5 mu_s 0.5 beta 0.5 c 2000",
+     "pair_coeff * * kn 1e5 mu_s 0.5 beta 0.5 c 0 stiff 3", "", "unknown keyword stiff"),
+    ("pair_coeff * * kn 1e5 mu_s 0.5 beta 0.5 c 2000", "pair_coeff * * kn 1e5 beta 0.5 c 0",
+     "", "missing required keyword mu_s"),
+    ("pair_coeff * * kn 1e5 mu_s 0.5 beta 0.5 c 2000", "pair_coeff * * kn 1e5 mu_s 0.5 beta 0 c 10",
+     "", "needs beta > 0"),
+    ("pair_style rubble", "pair_style rubble overlap_stop", "", "needs a value"),
+    ("pair_style rubble", "pair_style rubble wobble 3", "", "unknown keyword wobble"),
+    ("comm_modify vel yes", "", "", "comm_modify vel yes"),
+    ("timestep 2e-6", "timestep 2e-4", "", "use dt <= "),
+]
+
+
+@pytest.mark.parametrize("old,new,extra,message", BAD, ids=[b[3][:24] for b in BAD])
+def test_bad_input_is_refused(tmp_path, old, new, extra, message):
+    script = packing_script(5)
+    assert old in script
+    script = script.replace(old, new, 1)
+    proc = run_lammps(script, tmp_path, check=False)
+    assert proc.returncode != 0
+    err = lammps_error(proc)
+    import re
+    assert re.search(message.replace("(", r"\(").replace(")", r"\)").replace("*", r"\*"),
+                     err) or any(m in err for m in message.split("|")), err
+
+
+def test_missing_atom_attributes_are_named(tmp_path):
+    script = packing_script(5).replace("atom_style sphere", "atom_style atomic")
+    script = script.replace("set group all diameter v_d", "mass 1 1.0")
+    script = script.replace("set group all density 3000.0", "")
+    script = script.replace("omega v_wx 0 0", "").replace("fix 1 all nve/sphere", "fix 1 all nve")
+    proc = run_lammps(script, tmp_path, check=False)
+    assert proc.returncode != 0
+    assert "requires atom attributes radius, rmass, omega and torque" in lammps_error(proc)
+
+
+def test_overlapping_start_stops_with_the_fix_named(tmp_path):
+    script = packing_script(5).replace("lattice fcc 0.0283", "lattice fcc 0.024")
+    proc = run_lammps(script, tmp_path, check=False)
+    assert proc.returncode != 0
+    err = lammps_error(proc)
+    assert "overlap reached" in err and "k_N =" in err and "dt <=" in err

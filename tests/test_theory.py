@@ -76,7 +76,8 @@ def test_sphere_zero_strength_cannot_spin():
     assert th.max_spin(800.0, 800.0, 800.0, 2000.0, 0.0, 0.0) == pytest.approx(0.0, abs=1e-12)
 
 
-@pytest.mark.parametrize("phi,C", [(10.0, 0.0), (30.0, 0.0), (45.0, 0.0), (20.0, 500.0), (35.0, 5e3)])
+@pytest.mark.parametrize("phi,C", [(10.0, 0.0), (30.0, 0.0), (45.0, 0.0), (20.0, 500.0),
+                                   (35.0, 5e3)])
 def test_sphere_spin_limit_closed_form(phi, C):
     # Sphere: p_x = p_y = P0 - q, p_z = P0, P0 = 4 pi G rho^2 R^2/15, q = rho w^2 R^2/5.
     # I1 = 3 P0 - 2 q, sqrt(J2) = q/sqrt(3); the limit is q (1/sqrt3 + 2 s) = C + 3 s P0.

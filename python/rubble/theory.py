@@ -311,7 +311,8 @@ def plot_spin_limit_curves(
         if xerr is not None and np.ndim(xerr) == 1:
             xerr = np.reshape(xerr, (2, 1))
         ax.errorbar([m["phi"]], [m["omega_hat"]], xerr=xerr, yerr=m.get("omega_err"),
-                    fmt="o", color="k", capsize=3, label=m.get("label", "measured" if k == 0 else None))
+                    fmt="o", color="k", capsize=3,
+                    label=m.get("label", "measured" if k == 0 else None))
     ax.set_xlabel(r"friction angle $\phi$ (deg)")
     ax.set_ylabel(r"normalised spin $\hat\Omega = \omega/\sqrt{4\pi G\rho/3}$ (-)")
     ax.set_title(f"DP spin limit, a:b:c = 1:{b / a:.2f}:{c / a:.2f}, "

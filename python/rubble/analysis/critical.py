@@ -117,7 +117,8 @@ class CriticalPeriod:
         lo, hi = float(T_creep), float(T_stable)
         if self.check_bracket:
             if not trial(lo):
-                raise ValueError(f"the body does not creep at T_creep={lo}: choose a shorter period")
+                raise ValueError(
+                    f"the body does not creep at T_creep={lo}: choose a shorter period")
             if trial(hi):
                 raise ValueError(f"the body still creeps at T_stable={hi}: choose a longer period")
         while hi - lo > self.tol:
@@ -154,7 +155,8 @@ class CriticalPeriod:
         return len(self._get("ladder"))
 
     @staticmethod
-    def expected_holds(T_creep: float, T_stable: float, tol: float, check_bracket: bool = True) -> int:
+    def expected_holds(T_creep: float, T_stable: float, tol: float,
+                       check_bracket: bool = True) -> int:
         """Number of holds a bisection needs: ``ceil(log2((T_stable - T_creep)/tol))`` (+2)."""
         k = max(0, math.ceil(math.log2((T_stable - T_creep) / tol)))
         return k + (2 if check_bracket else 0)

@@ -117,7 +117,8 @@ def depth_below_hull(positions: np.ndarray, hull_points: Optional[np.ndarray] = 
     return -(x @ eq[:, :3].T + eq[:, 3]).max(axis=1)
 
 
-def interior_mask(positions: np.ndarray, radii: np.ndarray, depth: Optional[float] = None) -> np.ndarray:
+def interior_mask(positions: np.ndarray, radii: np.ndarray,
+                  depth: Optional[float] = None) -> np.ndarray:
     """Interior particles: centre deeper than ``depth`` (default ``2 r_max``) below the hull."""
     r = np.asarray(radii, dtype=float)
     d = 2.0 * float(r.max()) if depth is None else float(depth)

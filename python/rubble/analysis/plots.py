@@ -11,7 +11,6 @@ from typing import Optional, Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..theory import friction_angle
 from .contacts import ContactOrientation, ContactStrengthNetwork
 from .fragments import Fragments
 from .strength import DruckerPragerFit

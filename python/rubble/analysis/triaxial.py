@@ -123,7 +123,8 @@ class TriaxialTest:
         if cn is not None:
             peak["cn"] = float(np.asarray(cn, dtype=float)[ipk])
         self._r = dict(E=E, nu=nu, dev_de1=dev_de1, window=win, peak=peak, q=q, eps1=e1,
-                       eps_v=ev, sigma1=s1, sigma3=s3, cn=None if cn is None else np.asarray(cn, float),
+                       eps_v=ev, sigma1=s1, sigma3=s3,
+                       cn=None if cn is None else np.asarray(cn, float),
                        time=None if time is None else np.asarray(time, float))
         return self
 
@@ -154,7 +155,10 @@ class TriaxialTest:
 
     @property
     def peak(self) -> dict:
-        """Failure (peak deviator) state: index, eps1, sigma1..3, q, eps_v, I1, sqrt_J2 (+cn, time)."""
+        """Failure (peak deviator) state.
+
+        Keys: index, eps1, sigma1, sigma2, sigma3, q, eps_v, I1, sqrt_J2 (and cn, time if given).
+        """
         return self._get("peak")
 
     @property

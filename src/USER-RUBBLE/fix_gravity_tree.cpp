@@ -512,6 +512,16 @@ void FixGravityTree::compute_moments()
     cell.crit = theta > 0.0 ? std::max(bmax / theta, bmax) : std::numeric_limits<double>::max();
   }
 
+  // the multipoles packed contiguously for the particle-cell kernel
+  mpole.resize((size_t) CSTRIDE * ncell);
+  for (int c = 0; c < ncell; ++c) {
+    double *p = &mpole[(size_t) CSTRIDE * c];
+    std::copy(cells[c].com, cells[c].com + 3, p);
+    p[3] = moments[c].mass;
+    std::copy(moments[c].q, moments[c].q + 6, p + 4);
+    std::copy(moments[c].o, moments[c].o + 10, p + 10);
+  }
+
   const int ng = static_cast<int>(groups.size());
   gcentre.assign(4 * (size_t) ng, 0.0);
   for (int g = 0; g < ng; ++g) {
@@ -541,11 +551,8 @@ void FixGravityTree::compute_moments()
 
 void FixGravityTree::walk_group(int g)
 {
-  px.clear();
-  py.clear();
-  pz.clear();
-  pmass.clear();
-  clist.clear();
+  prange.clear();
+  cidx.clear();
   const double *gc = &gcentre[4 * g];
   const double rg = gc[3];
   const int ncell = static_cast<int>(cells.size());
@@ -554,12 +561,14 @@ void FixGravityTree::walk_group(int g)
                                    : SMALL_CELL_MONOPOLE;
   const Cell *cl = cells.data();
 
+  // leaves met one after the other are usually neighbours in tree order: merge their ranges
   auto push_particles = [this](const Cell &c) {
-    for (int j = c.first; j < c.first + c.count; ++j) {
-      px.push_back(gx[3 * j]);
-      py.push_back(gx[3 * j + 1]);
-      pz.push_back(gx[3 * j + 2]);
-      pmass.push_back(gm[j]);
+    const size_t n = prange.size();
+    if (n > 0 && prange[n - 2] + prange[n - 1] == c.first)
+      prange[n - 1] += c.count;
+    else {
+      prange.push_back(c.first);
+      prange.push_back(c.count);
     }
   };
 
@@ -569,15 +578,10 @@ void FixGravityTree::walk_group(int g)
     const double d2 = sq(c.com[0] - gc[0]) + sq(c.com[1] - gc[1]) + sq(c.com[2] - gc[2]);
     const double reach = c.crit + rg;
     if (d2 > reach * reach) {
-      if (c.count <= small) {
+      if (c.count <= small)
         push_particles(c);
-      } else {
-        const Moments &mo = moments[n];
-        clist.insert(clist.end(), c.com, c.com + 3);
-        clist.push_back(mo.mass);
-        clist.insert(clist.end(), mo.q, mo.q + 6);
-        clist.insert(clist.end(), mo.o, mo.o + 10);
-      }
+      else
+        cidx.push_back(n);
       n = c.next;
     } else if (c.leaf) {
       push_particles(c);
@@ -595,10 +599,13 @@ void FixGravityTree::walk_group(int g)
 template <int ORDER>
 void FixGravityTree::eval_targets(int first, int count, double &npp, double &npc)
 {
-  const int np = static_cast<int>(px.size());
-  const int nc = static_cast<int>(clist.size()) / CSTRIDE;
-  const double *PX = px.data(), *PY = py.data(), *PZ = pz.data(), *PM = pmass.data();
-  const double *CL = clist.data();
+  const int nr = static_cast<int>(prange.size()) / 2;
+  const int nc = static_cast<int>(cidx.size());
+  int np = 0;
+  for (int r = 0; r < nr; ++r) np += prange[2 * r + 1];
+  const double *X = gx.data(), *M = gm.data();
+  const double *CL = mpole.data();
+  const int *CI = cidx.data();
   const double e2 = eps2;
 
   for (int j = first; j < first + count; ++j) {
@@ -609,16 +616,19 @@ void FixGravityTree::eval_targets(int first, int count, double &npp, double &npc
 
     // particle-particle: a = sum m d / r^3, phi = -sum m / r; coincident centres (d = 0,
     // including the particle itself) contribute nothing
-    for (int l = 0; l < np; ++l) {
-      const double dx = PX[l] - xi, dy = PY[l] - yi, dz = PZ[l] - zi;
-      const double d2 = dx * dx + dy * dy + dz * dz;
-      const double rinv = d2 > 0.0 ? 1.0 / std::sqrt(d2 + e2) : 0.0;
-      const double mr = PM[l] * rinv;
-      const double mr3 = mr * rinv * rinv;
-      ax += mr3 * dx;
-      ay += mr3 * dy;
-      az += mr3 * dz;
-      ph -= mr;
+    for (int r = 0; r < nr; ++r) {
+      const int lend = prange[2 * r] + prange[2 * r + 1];
+      for (int l = prange[2 * r]; l < lend; ++l) {
+        const double dx = X[3 * l] - xi, dy = X[3 * l + 1] - yi, dz = X[3 * l + 2] - zi;
+        const double d2 = dx * dx + dy * dy + dz * dz;
+        const double rinv = d2 > 0.0 ? 1.0 / std::sqrt(d2 + e2) : 0.0;
+        const double mr = M[l] * rinv;
+        const double mr3 = mr * rinv * rinv;
+        ax += mr3 * dx;
+        ay += mr3 * dy;
+        az += mr3 * dz;
+        ph -= mr;
+      }
     }
 
     // particle-cell, expansion about the cell's centre of mass, r = x_i - com (G = 1):
@@ -626,7 +636,7 @@ void FixGravityTree::eval_targets(int first, int count, double &npp, double &npc
     //   a   = -M r/r^3 + Q.r/r^5 - (5/2)(r.Q.r) r/r^7 + (15/2) O:rr/r^7 - (35/2) O:rrr r/r^9
     // with Q, O the traceless quadrupole and octupole of compute_moments()
     for (int l = 0; l < nc; ++l) {
-      const double *c = CL + (size_t) CSTRIDE * l;
+      const double *c = CL + (size_t) CSTRIDE * CI[l];
       const double dx = xi - c[0], dy = yi - c[1], dz = zi - c[2];
       const double r2 = dx * dx + dy * dy + dz * dz;
       const double rinv = 1.0 / std::sqrt(r2);
@@ -684,16 +694,8 @@ void FixGravityTree::eval_targets(int first, int count, double &npp, double &npc
 
 void FixGravityTree::eval_direct(double &npp)
 {
-  px.assign(ntotal, 0.0);
-  py.assign(ntotal, 0.0);
-  pz.assign(ntotal, 0.0);
-  pmass.assign(gm.begin(), gm.end());
-  for (int j = 0; j < ntotal; ++j) {
-    px[j] = gx[3 * j];
-    py[j] = gx[3 * j + 1];
-    pz[j] = gx[3 * j + 2];
-  }
-  clist.clear();
+  prange.assign({0, ntotal});
+  cidx.clear();
   double npc = 0.0;
   eval_targets<0>(0, ntotal, npp, npc);
 }
@@ -969,6 +971,6 @@ double FixGravityTree::memory_usage()
   bytes += sizeof(int) * (gsrc.capacity() + tperm.capacity() + owned.capacity() +
                           mine.capacity() + groups.capacity());
   bytes += sizeof(Cell) * cells.capacity() + sizeof(Moments) * moments.capacity();
-  bytes += sizeof(double) * (px.capacity() * 4 + clist.capacity());
+  bytes += sizeof(double) * mpole.capacity() + sizeof(int) * (prange.capacity() + cidx.capacity());
   return bytes;
 }

@@ -77,9 +77,10 @@ class FixGravityTree : public Fix {
   std::vector<double> gcentre;          // per group: centre (3) and radius (1)
   int depth;
 
-  // ---- interaction lists of the current group (structure of arrays) ----
-  std::vector<double> px, py, pz, pmass;                       // particles
-  std::vector<double> clist;   // cells, CSTRIDE values each: com (3), mass, q (6), o (10)
+  // ---- interaction lists of the current group: no data are copied, only where to find them
+  std::vector<int> prange;      // particle ranges (first, count) in tree order, merged
+  std::vector<int> cidx;        // accepted cells
+  std::vector<double> mpole;    // per cell, CSTRIDE values: com (3), mass, q (6), o (10)
 
   // ---- stored field for reuse between refreshes (only when refresh_every > 1) ----
   bool field_valid;

@@ -106,10 +106,10 @@ void ComputeRubbleContacts::compute_peratom()
     memory->destroy(vector_atom);
     memory->create(vector_atom, nmax_atom, "rubble/contacts:vector_atom");
   }
-  FixRubbleHistory *store = pair->history();
+  pair->count_contacts(vector_atom);
   const int *mask = atom->mask;
   for (int i = 0; i < atom->nlocal; ++i)
-    vector_atom[i] = (store && (mask[i] & groupbit)) ? store->npartner[i] : 0.0;
+    if (!(mask[i] & groupbit)) vector_atom[i] = 0.0;
 }
 
 /* ---------------------------------------------------------------------- */

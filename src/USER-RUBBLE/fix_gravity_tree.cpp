@@ -20,6 +20,10 @@
 #include <limits>
 #include <numeric>
 
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#include <immintrin.h>
+#endif
+
 using namespace LAMMPS_NS;
 using namespace FixConst;
 
@@ -43,13 +47,207 @@ inline double sq(double a)
 {
   return a * a;
 }
+
+// ---------------------------------------------------------------------------------------------
+// Kernels. The field of a list of sources on one target (G = 1), accumulated into Field.
+// Particle-particle: a = sum m d / r^3, phi = -sum m / r, d = x_j - x_i; coincident centres
+// (d = 0, including the target itself) contribute nothing.
+// Particle-cell, expansion about the cell's centre of mass, r = x_i - com:
+//   phi = -M/r - (r.Q.r)/(2 r^5) - (5/2) O:rrr / r^7
+//   a   = -M r/r^3 + Q.r/r^5 - (5/2)(r.Q.r) r/r^7 + (15/2) O:rr/r^7 - (35/2) O:rrr r/r^9
+// with Q, O the traceless quadrupole and octupole of compute_moments(). Cells come as rows of a
+// structure of arrays: c[0..2] com, c[3] mass, c[4..9] q, c[10..19] o.
+// Each kernel has a portable scalar form and, on x86-64, an AVX2+FMA form chosen at run time;
+// both do the same arithmetic per source (the vector form sums in four lanes, so the two differ
+// by rounding only).
+// ---------------------------------------------------------------------------------------------
+struct Field {
+  double ax, ay, az, ph;
+};
+
+void pp_scalar(const double *X, const double *Y, const double *Z, const double *M, int lo, int hi,
+               double xi, double yi, double zi, double e2, Field &f)
+{
+  double ax = 0.0, ay = 0.0, az = 0.0, ph = 0.0;
+  for (int l = lo; l < hi; ++l) {
+    const double dx = X[l] - xi, dy = Y[l] - yi, dz = Z[l] - zi;
+    const double d2 = dx * dx + dy * dy + dz * dz;
+    const double rinv = d2 > 0.0 ? 1.0 / std::sqrt(d2 + e2) : 0.0;
+    const double mr = M[l] * rinv;
+    const double mr3 = mr * rinv * rinv;
+    ax += mr3 * dx;
+    ay += mr3 * dy;
+    az += mr3 * dz;
+    ph -= mr;
+  }
+  f.ax += ax;
+  f.ay += ay;
+  f.az += az;
+  f.ph += ph;
+}
+
+template <int ORDER>
+void pc_scalar(const double *const *c, int lo, int hi, double xi, double yi, double zi, Field &f)
+{
+  double ax = 0.0, ay = 0.0, az = 0.0, ph = 0.0;
+  for (int l = lo; l < hi; ++l) {
+    const double dx = xi - c[0][l], dy = yi - c[1][l], dz = zi - c[2][l];
+    const double r2 = dx * dx + dy * dy + dz * dz;
+    const double rinv = 1.0 / std::sqrt(r2);
+    const double rinv2 = rinv * rinv;
+    const double rinv3 = rinv * rinv2;
+    double radial = -c[3][l] * rinv3;
+    double ex = 0.0, ey = 0.0, ez = 0.0;
+    double p = c[3][l] * rinv;
+    if (ORDER >= 2) {
+      const double rinv5 = rinv3 * rinv2;
+      const double qx = c[4][l] * dx + c[5][l] * dy + c[6][l] * dz;
+      const double qy = c[5][l] * dx + c[7][l] * dy + c[8][l] * dz;
+      const double qz = c[6][l] * dx + c[8][l] * dy + c[9][l] * dz;
+      const double rqr = dx * qx + dy * qy + dz * qz;
+      radial -= 2.5 * rqr * rinv5 * rinv2;
+      ex += qx * rinv5;
+      ey += qy * rinv5;
+      ez += qz * rinv5;
+      p += 0.5 * rqr * rinv5;
+      if (ORDER >= 3) {
+        const double *const *o = c + 10;
+        const double rinv7 = rinv5 * rinv2;
+        const double xx = dx * dx, xy = dx * dy, xz = dx * dz, yy = dy * dy, yz = dy * dz,
+                     zz = dz * dz;
+        const double ox = o[0][l] * xx + o[3][l] * yy + o[5][l] * zz +
+            2.0 * (o[1][l] * xy + o[2][l] * xz + o[4][l] * yz);
+        const double oy = o[1][l] * xx + o[6][l] * yy + o[8][l] * zz +
+            2.0 * (o[3][l] * xy + o[4][l] * xz + o[7][l] * yz);
+        const double oz = o[2][l] * xx + o[7][l] * yy + o[9][l] * zz +
+            2.0 * (o[4][l] * xy + o[5][l] * xz + o[8][l] * yz);
+        const double orrr = dx * ox + dy * oy + dz * oz;
+        radial -= 17.5 * orrr * rinv7 * rinv2;
+        ex += 7.5 * ox * rinv7;
+        ey += 7.5 * oy * rinv7;
+        ez += 7.5 * oz * rinv7;
+        p += 2.5 * orrr * rinv7;
+      }
+    }
+    ax += radial * dx + ex;
+    ay += radial * dy + ey;
+    az += radial * dz + ez;
+    ph -= p;
+  }
+  f.ax += ax;
+  f.ay += ay;
+  f.az += az;
+  f.ph += ph;
+}
+
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#define RUBBLE_GRAVITY_AVX2 1
+
+__attribute__((target("avx2,fma"))) inline double hsum(__m256d v)
+{
+  const __m128d lo = _mm256_castpd256_pd128(v), hi = _mm256_extractf128_pd(v, 1);
+  const __m128d s = _mm_add_pd(lo, hi);
+  return _mm_cvtsd_f64(_mm_add_sd(s, _mm_unpackhi_pd(s, s)));
+}
+
+__attribute__((target("avx2,fma"))) void pp_avx2(const double *X, const double *Y,
+                                                 const double *Z, const double *M, int lo, int hi,
+                                                 double xi, double yi, double zi, double e2,
+                                                 Field &f)
+{
+  const __m256d vx = _mm256_set1_pd(xi), vy = _mm256_set1_pd(yi), vz = _mm256_set1_pd(zi);
+  const __m256d ve2 = _mm256_set1_pd(e2), one = _mm256_set1_pd(1.0), zero = _mm256_setzero_pd();
+  __m256d ax = zero, ay = zero, az = zero, ph = zero;
+  int l = lo;
+  for (; l + 4 <= hi; l += 4) {
+    const __m256d dx = _mm256_loadu_pd(X + l) - vx, dy = _mm256_loadu_pd(Y + l) - vy,
+                  dz = _mm256_loadu_pd(Z + l) - vz;
+    const __m256d d2 = dx * dx + dy * dy + dz * dz;
+    const __m256d live = _mm256_cmp_pd(d2, zero, _CMP_GT_OQ);
+    const __m256d rinv = _mm256_and_pd(live, one / _mm256_sqrt_pd(d2 + ve2));
+    const __m256d mr = _mm256_loadu_pd(M + l) * rinv;
+    const __m256d mr3 = mr * rinv * rinv;
+    ax += mr3 * dx;
+    ay += mr3 * dy;
+    az += mr3 * dz;
+    ph -= mr;
+  }
+  f.ax += hsum(ax);
+  f.ay += hsum(ay);
+  f.az += hsum(az);
+  f.ph += hsum(ph);
+  if (l < hi) pp_scalar(X, Y, Z, M, l, hi, xi, yi, zi, e2, f);
+}
+
+template <int ORDER>
+__attribute__((target("avx2,fma"))) void pc_avx2(const double *const *c, int lo, int hi,
+                                                 double xi, double yi, double zi, Field &f)
+{
+  const __m256d vx = _mm256_set1_pd(xi), vy = _mm256_set1_pd(yi), vz = _mm256_set1_pd(zi);
+  const __m256d one = _mm256_set1_pd(1.0), zero = _mm256_setzero_pd();
+  const __m256d c05 = _mm256_set1_pd(0.5), c2 = _mm256_set1_pd(2.0), c25 = _mm256_set1_pd(2.5),
+                c75 = _mm256_set1_pd(7.5), c175 = _mm256_set1_pd(17.5);
+  __m256d ax = zero, ay = zero, az = zero, ph = zero;
+  int l = lo;
+  for (; l + 4 <= hi; l += 4) {
+    auto ld = [c, l](int r) { return _mm256_loadu_pd(c[r] + l); };
+    const __m256d dx = vx - ld(0), dy = vy - ld(1), dz = vz - ld(2);
+    const __m256d r2 = dx * dx + dy * dy + dz * dz;
+    const __m256d rinv = one / _mm256_sqrt_pd(r2);
+    const __m256d rinv2 = rinv * rinv;
+    const __m256d rinv3 = rinv * rinv2;
+    const __m256d m = ld(3);
+    __m256d radial = zero - m * rinv3;
+    __m256d ex = zero, ey = zero, ez = zero;
+    __m256d p = m * rinv;
+    if (ORDER >= 2) {
+      const __m256d rinv5 = rinv3 * rinv2;
+      const __m256d qx = ld(4) * dx + ld(5) * dy + ld(6) * dz;
+      const __m256d qy = ld(5) * dx + ld(7) * dy + ld(8) * dz;
+      const __m256d qz = ld(6) * dx + ld(8) * dy + ld(9) * dz;
+      const __m256d rqr = dx * qx + dy * qy + dz * qz;
+      radial -= c25 * rqr * rinv5 * rinv2;
+      ex += qx * rinv5;
+      ey += qy * rinv5;
+      ez += qz * rinv5;
+      p += c05 * rqr * rinv5;
+      if (ORDER >= 3) {
+        const __m256d rinv7 = rinv5 * rinv2;
+        const __m256d xx = dx * dx, xy = dx * dy, xz = dx * dz, yy = dy * dy, yz = dy * dz,
+                      zz = dz * dz;
+        const __m256d ox = ld(10) * xx + ld(13) * yy + ld(15) * zz +
+            c2 * (ld(11) * xy + ld(12) * xz + ld(14) * yz);
+        const __m256d oy = ld(11) * xx + ld(16) * yy + ld(18) * zz +
+            c2 * (ld(13) * xy + ld(14) * xz + ld(17) * yz);
+        const __m256d oz = ld(12) * xx + ld(17) * yy + ld(19) * zz +
+            c2 * (ld(14) * xy + ld(15) * xz + ld(18) * yz);
+        const __m256d orrr = dx * ox + dy * oy + dz * oz;
+        radial -= c175 * orrr * rinv7 * rinv2;
+        ex += c75 * ox * rinv7;
+        ey += c75 * oy * rinv7;
+        ez += c75 * oz * rinv7;
+        p += c25 * orrr * rinv7;
+      }
+    }
+    ax += radial * dx + ex;
+    ay += radial * dy + ey;
+    az += radial * dz + ez;
+    ph -= p;
+  }
+  f.ax += hsum(ax);
+  f.ay += hsum(ay);
+  f.az += hsum(az);
+  f.ph += hsum(ph);
+  if (l < hi) pc_scalar<ORDER>(c, l, hi, xi, yi, zi, f);
+}
+#endif
 }    // namespace
 
 /* ---------------------------------------------------------------------- */
 
 FixGravityTree::FixGravityTree(LAMMPS *lmp, int narg, char **arg) :
     Fix(lmp, narg, arg), gconst(6.674e-11), theta(0.5), order(3), mode(TREE), refresh_every(1),
-    soft(-1.0), eps2(0.0), leafsize(8), groupsize(32), ntotal(0), depth(0), field_valid(false),
+    soft(-1.0), eps2(0.0), use_simd(true), leafsize(8), groupsize(32), ntotal(0), depth(0), field_valid(false),
     last_refresh(-1), energy(0.0), energy_corr_local(0.0), energy_corr_step(-1),
     energy_step(-1), energy_now(0.0), time_last(0.0), time_total(0.0), nevals(0.0),
     inter_pp(0.0), inter_pc(0.0), treedepth_out(0.0), ncells_out(0.0)
@@ -105,6 +303,8 @@ FixGravityTree::FixGravityTree(LAMMPS *lmp, int narg, char **arg) :
         if (!(soft >= 0.0) || !std::isfinite(soft))
           error->all(FLERR, "fix gravity/tree: soft must be >= 0 or 'auto', got {}", val);
       }
+    } else if (key == "simd") {
+      use_simd = utils::logical(FLERR, val, false, lmp) != 0;
     } else if (key == "leaf") {
       leafsize = utils::inumeric(FLERR, val, false, lmp);
       if (leafsize < 1 || leafsize > 1024)
@@ -115,11 +315,16 @@ FixGravityTree::FixGravityTree(LAMMPS *lmp, int narg, char **arg) :
         error->all(FLERR, "fix gravity/tree: ngroup must be in [1, 4096], got {}", val);
     } else {
       error->all(FLERR, "fix gravity/tree: unknown keyword '{}' (known: theta, order, every, G, "
-                 "mode, soft, leaf, ngroup)", key);
+                 "mode, soft, simd, leaf, ngroup)", key);
     }
     iarg += 2;
   }
   if (groupsize < leafsize) groupsize = leafsize;
+#ifdef RUBBLE_GRAVITY_AVX2
+  use_simd = use_simd && __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+#else
+  use_simd = false;
+#endif
 
   // Outputs: the scalar is the group's potential energy (fix_modify energy yes adds it to pe).
   scalar_flag = 1;
@@ -603,88 +808,42 @@ void FixGravityTree::eval_targets(int first, int count, double &npp, double &npc
   const int nc = static_cast<int>(cidx.size());
   int np = 0;
   for (int r = 0; r < nr; ++r) np += prange[2 * r + 1];
-  const double *X = gx.data(), *M = gm.data();
-  const double *CL = mpole.data();
-  const int *CI = cidx.data();
-  const double e2 = eps2;
 
+  // the accepted cells of this group as a structure of arrays (rows of CSTRIDE)
+  const double *rows[CSTRIDE];
+  if (nc > 0) {
+    csoa.resize((size_t) CSTRIDE * nc);
+    for (int l = 0; l < nc; ++l) {
+      const double *src = &mpole[(size_t) CSTRIDE * cidx[l]];
+      for (int r = 0; r < CSTRIDE; ++r) csoa[(size_t) r * nc + l] = src[r];
+    }
+  }
+  for (int r = 0; r < CSTRIDE; ++r) rows[r] = csoa.data() + (size_t) r * nc;
+
+  const double *X = tx.data(), *Y = ty.data(), *Z = tz.data(), *M = gm.data();
   for (int j = first; j < first + count; ++j) {
     const int k = owned[j];
     if (k < 0) continue;
-    const double xi = gx[3 * j], yi = gx[3 * j + 1], zi = gx[3 * j + 2];
-    double ax = 0.0, ay = 0.0, az = 0.0, ph = 0.0;
-
-    // particle-particle: a = sum m d / r^3, phi = -sum m / r; coincident centres (d = 0,
-    // including the particle itself) contribute nothing
-    for (int r = 0; r < nr; ++r) {
-      const int lend = prange[2 * r] + prange[2 * r + 1];
-      for (int l = prange[2 * r]; l < lend; ++l) {
-        const double dx = X[3 * l] - xi, dy = X[3 * l + 1] - yi, dz = X[3 * l + 2] - zi;
-        const double d2 = dx * dx + dy * dy + dz * dz;
-        const double rinv = d2 > 0.0 ? 1.0 / std::sqrt(d2 + e2) : 0.0;
-        const double mr = M[l] * rinv;
-        const double mr3 = mr * rinv * rinv;
-        ax += mr3 * dx;
-        ay += mr3 * dy;
-        az += mr3 * dz;
-        ph -= mr;
-      }
+    const double xi = X[j], yi = Y[j], zi = Z[j];
+    Field fl = {0.0, 0.0, 0.0, 0.0};
+#ifdef RUBBLE_GRAVITY_AVX2
+    if (use_simd) {
+      for (int r = 0; r < nr; ++r)
+        pp_avx2(X, Y, Z, M, prange[2 * r], prange[2 * r] + prange[2 * r + 1], xi, yi, zi, eps2,
+                fl);
+      if (nc > 0) pc_avx2<ORDER>(rows, 0, nc, xi, yi, zi, fl);
+    } else
+#endif
+    {
+      for (int r = 0; r < nr; ++r)
+        pp_scalar(X, Y, Z, M, prange[2 * r], prange[2 * r] + prange[2 * r + 1], xi, yi, zi, eps2,
+                  fl);
+      if (nc > 0) pc_scalar<ORDER>(rows, 0, nc, xi, yi, zi, fl);
     }
-
-    // particle-cell, expansion about the cell's centre of mass, r = x_i - com (G = 1):
-    //   phi = -M/r - (r.Q.r)/(2 r^5) - (5/2) O:rrr / r^7
-    //   a   = -M r/r^3 + Q.r/r^5 - (5/2)(r.Q.r) r/r^7 + (15/2) O:rr/r^7 - (35/2) O:rrr r/r^9
-    // with Q, O the traceless quadrupole and octupole of compute_moments()
-    for (int l = 0; l < nc; ++l) {
-      const double *c = CL + (size_t) CSTRIDE * CI[l];
-      const double dx = xi - c[0], dy = yi - c[1], dz = zi - c[2];
-      const double r2 = dx * dx + dy * dy + dz * dz;
-      const double rinv = 1.0 / std::sqrt(r2);
-      const double rinv2 = rinv * rinv;
-      const double rinv3 = rinv * rinv2;
-      double radial = -c[3] * rinv3;
-      double ex = 0.0, ey = 0.0, ez = 0.0;
-      double p = c[3] * rinv;
-      if (ORDER >= 2) {
-        const double *q = c + 4;
-        const double rinv5 = rinv3 * rinv2;
-        const double qx = q[0] * dx + q[1] * dy + q[2] * dz;
-        const double qy = q[1] * dx + q[3] * dy + q[4] * dz;
-        const double qz = q[2] * dx + q[4] * dy + q[5] * dz;
-        const double rqr = dx * qx + dy * qy + dz * qz;
-        radial -= 2.5 * rqr * rinv5 * rinv2;
-        ex += qx * rinv5;
-        ey += qy * rinv5;
-        ez += qz * rinv5;
-        p += 0.5 * rqr * rinv5;
-        if (ORDER >= 3) {
-          const double *o = c + 10;
-          const double rinv7 = rinv5 * rinv2;
-          const double xx = dx * dx, xy = dx * dy, xz = dx * dz, yy = dy * dy, yz = dy * dz,
-                       zz = dz * dz;
-          const double ox = o[0] * xx + o[3] * yy + o[5] * zz +
-              2.0 * (o[1] * xy + o[2] * xz + o[4] * yz);
-          const double oy = o[1] * xx + o[6] * yy + o[8] * zz +
-              2.0 * (o[3] * xy + o[4] * xz + o[7] * yz);
-          const double oz = o[2] * xx + o[7] * yy + o[9] * zz +
-              2.0 * (o[4] * xy + o[5] * xz + o[8] * yz);
-          const double orrr = dx * ox + dy * oy + dz * oz;
-          radial -= 17.5 * orrr * rinv7 * rinv2;
-          ex += 7.5 * ox * rinv7;
-          ey += 7.5 * oy * rinv7;
-          ez += 7.5 * oz * rinv7;
-          p += 2.5 * orrr * rinv7;
-        }
-      }
-      ax += radial * dx + ex;
-      ay += radial * dy + ey;
-      az += radial * dz + ez;
-      ph -= p;
-    }
-    acc[3 * k] = gconst * ax;
-    acc[3 * k + 1] = gconst * ay;
-    acc[3 * k + 2] = gconst * az;
-    phi[k] = gconst * ph;
+    acc[3 * k] = gconst * fl.ax;
+    acc[3 * k + 1] = gconst * fl.ay;
+    acc[3 * k + 2] = gconst * fl.az;
+    phi[k] = gconst * fl.ph;
     npp += np;
     npc += nc;
   }
@@ -714,6 +873,16 @@ void FixGravityTree::evaluate()
   for (int j = 0; j < ntotal; ++j) {
     const int g = gsrc[tperm[j]];
     if (g >= lo && g < hi) owned[j] = g - lo;
+  }
+
+  // positions of the tree order as a structure of arrays, for the kernels
+  tx.resize(ntotal);
+  ty.resize(ntotal);
+  tz.resize(ntotal);
+  for (int j = 0; j < ntotal; ++j) {
+    tx[j] = gx[3 * j];
+    ty[j] = gx[3 * j + 1];
+    tz[j] = gx[3 * j + 2];
   }
 
   double npp = 0.0, npc = 0.0;
@@ -971,6 +1140,6 @@ double FixGravityTree::memory_usage()
   bytes += sizeof(int) * (gsrc.capacity() + tperm.capacity() + owned.capacity() +
                           mine.capacity() + groups.capacity());
   bytes += sizeof(Cell) * cells.capacity() + sizeof(Moments) * moments.capacity();
-  bytes += sizeof(double) * mpole.capacity() + sizeof(int) * (prange.capacity() + cidx.capacity());
+  bytes += sizeof(double) * (mpole.capacity() + csoa.capacity() + 3 * tx.capacity()) + sizeof(int) * (prange.capacity() + cidx.capacity());
   return bytes;
 }

@@ -57,6 +57,7 @@ class FixGravityTree : public Fix {
   int refresh_every;  // recompute the field every k steps, reuse it in between
   double soft;        // Plummer softening length; < 0 means "automatic" (see init())
   double eps2;        // softening length squared used in the kernels
+  bool use_simd;      // AVX2+FMA kernels when the CPU has them (keyword simd)
   int leafsize;       // max particles in a leaf cell
   int groupsize;      // max particles that share one interaction list
 
@@ -81,6 +82,8 @@ class FixGravityTree : public Fix {
   std::vector<int> prange;      // particle ranges (first, count) in tree order, merged
   std::vector<int> cidx;        // accepted cells
   std::vector<double> mpole;    // per cell, CSTRIDE values: com (3), mass, q (6), o (10)
+  std::vector<double> csoa;     // accepted cells of the current group, as CSTRIDE rows
+  std::vector<double> tx, ty, tz;  // positions in tree order, structure of arrays
 
   // ---- stored field for reuse between refreshes (only when refresh_every > 1) ----
   bool field_valid;

@@ -8,6 +8,7 @@
 #include "comm.h"
 #include "error.h"
 #include "memory.h"
+#include "pair_rubble.h"
 #include "update.h"
 
 #include "rubble_contact.h"
@@ -23,7 +24,8 @@ static constexpr int INITIAL_PARTNERS = 12;
 
 FixRubbleHistory::FixRubbleHistory(LAMMPS *lmp, int narg, char **arg) :
     Fix(lmp, narg, arg), npartner(nullptr), partner(nullptr), hist(nullptr), lastf(nullptr),
-    maxpartner(INITIAL_PARTNERS), nhist(RubbleContact::NHIST), saved_step(-1), nmax(0)
+    maxpartner(INITIAL_PARTNERS), nhist(RubbleContact::NHIST), saved_step(-1), pair(nullptr),
+    nmax(0)
 {
   if (narg != 3) error->all(FLERR, "Illegal fix {} command: takes no arguments", style);
   restart_global = 1;
@@ -54,7 +56,27 @@ FixRubbleHistory::~FixRubbleHistory()
 
 int FixRubbleHistory::setmask()
 {
-  return 0;
+  return PRE_EXCHANGE | POST_RUN;
+}
+
+/* ----------------------------------------------------------------------
+   atoms may migrate or be sorted next: bring the per-atom store up to date
+------------------------------------------------------------------------- */
+
+void FixRubbleHistory::pre_exchange()
+{
+  if (pair) pair->store_from_working();
+}
+
+void FixRubbleHistory::setup_pre_exchange()
+{
+  // nothing: the store was brought up to date at the end of the previous run (post_run), and
+  // commands issued between runs may have reordered atoms under the old neighbour list
+}
+
+void FixRubbleHistory::post_run()
+{
+  if (pair) pair->store_from_working();
 }
 
 /* ---------------------------------------------------------------------- */

@@ -26,6 +26,9 @@ class FixRubbleHistory : public Fix {
   FixRubbleHistory(class LAMMPS *, int, char **);
   ~FixRubbleHistory() override;
   int setmask() override;
+  void setup_pre_exchange() override;
+  void pre_exchange() override;
+  void post_run() override;
 
   void grow_arrays(int) override;
   void copy_arrays(int, int, int) override;
@@ -50,6 +53,23 @@ class FixRubbleHistory : public Fix {
       if (p[k] == t) return hist + ((bigint) i * maxpartner + k) * nhist;
     return nullptr;
   }
+  // Slot of partner `t` in atom i's list (appended, zeroed, if absent).
+  int slot_or_add(int i, tagint t)
+  {
+    const int n = npartner[i];
+    const tagint *p = partner + (bigint) i * maxpartner;
+    for (int k = 0; k < n; ++k)
+      if (p[k] == t) return k;
+    bool fresh;
+    find_or_add(i, t, fresh);
+    return n;
+  }
+  // Is slot k of atom i still partner t? (slots move when contacts end)
+  bool slot_is(int i, int k, tagint t) const
+  {
+    return k >= 0 && k < npartner[i] && partner[(bigint) i * maxpartner + k] == t;
+  }
+  double *slot_hist(int i, int k) { return hist + ((bigint) i * maxpartner + k) * nhist; }
   // Find or create (zeroed) the entry; `fresh` tells whether it was created.
   double *find_or_add(int i, tagint t, bool &fresh);
   void remove(int i, tagint t);
@@ -67,6 +87,7 @@ class FixRubbleHistory : public Fix {
   int maxpartner;       // capacity per atom (grows on demand)
   int nhist;
   bigint saved_step;    // timestep of the saved forces, -1 if none
+  class PairRubble *pair;    // owner of the working copy (set by the pair in init_style)
 
  private:
   static constexpr int NSAVE = 9;

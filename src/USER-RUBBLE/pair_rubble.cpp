@@ -14,6 +14,7 @@
 #include "modify.h"
 #include "neigh_list.h"
 #include "neighbor.h"
+#include "output.h"
 #include "update.h"
 #include "utils.h"
 
@@ -31,7 +32,8 @@ PairRubble::PairRubble(LAMMPS *lmp) :
     Pair(lmp), params(nullptr), maxrad(nullptr), minmass(nullptr), tau_min(0.0), tau_kn(0.0),
     overlap_warn(0.03), overlap_stop(0.10), dt_warn_steps(30.0), dt_stop_steps(10.0),
     check_every(1), overlap_warned(0), fix_history(nullptr),
-    records_at(-1), erased_local(0.0)
+    records_at(-1), erased_local(0.0), lhist(nullptr), ltouch(nullptr), loffset(nullptr),
+    list_built(-1), lhist_max(0), loffset_max(0)
 {
   single_enable = 0;          // forces depend on contact history
   restartinfo = 1;
@@ -53,7 +55,119 @@ PairRubble::~PairRubble()
     delete[] maxrad;
     delete[] minmass;
   }
+  memory->destroy(lhist);
+  memory->destroy(ltouch);
+  memory->destroy(loffset);
   if (modify && modify->get_fix_by_id(HISTORY_ID)) modify->delete_fix(HISTORY_ID);
+}
+
+/* ----------------------------------------------------------------------
+   after a neighbour-list rebuild: size the working copy and fill it from the per-atom store
+------------------------------------------------------------------------- */
+
+void PairRubble::working_from_store()
+{
+  const int inum = list->inum;
+  const int *ilist = list->ilist;
+  const int *numneigh = list->numneigh;
+  int **firstneigh = list->firstneigh;
+  const tagint *tag = atom->tag;
+  FixRubbleHistory *store = fix_history;
+
+  if (inum > loffset_max) {
+    loffset_max = inum + inum / 4 + 16;
+    memory->destroy(loffset);
+    memory->create(loffset, loffset_max, "pair:loffset");
+  }
+  int total = 0;
+  for (int ii = 0; ii < inum; ++ii) {
+    loffset[ii] = total;
+    total += numneigh[ilist[ii]];
+  }
+  if (total > lhist_max) {
+    lhist_max = total + total / 4 + 16;
+    memory->destroy(lhist);
+    memory->destroy(ltouch);
+    memory->create(lhist, (bigint) lhist_max * NHIST, "pair:lhist");
+    memory->create(ltouch, lhist_max, "pair:ltouch");
+  }
+  for (int ii = 0; ii < inum; ++ii) {
+    const int i = ilist[ii];
+    const int *jlist = firstneigh[i];
+    const int jnum = numneigh[i];
+    const int e0 = loffset[ii];
+    const bool any = store->npartner[i] > 0;
+    for (int jj = 0; jj < jnum; ++jj) {
+      const int e = e0 + jj;
+      const double *h = any ? store->find(i, tag[jlist[jj] & NEIGHMASK]) : nullptr;
+      if (h) {
+        ltouch[e] = 1;
+        for (int s = 0; s < NHIST; ++s) lhist[(bigint) e * NHIST + s] = h[s];
+      } else {
+        ltouch[e] = 0;
+      }
+    }
+  }
+  list_built = neighbor->lastcall;
+}
+
+/* ----------------------------------------------------------------------
+   copy the working history into the per-atom store (both atoms of a contact, if local)
+------------------------------------------------------------------------- */
+
+void PairRubble::store_from_working()
+{
+  FixRubbleHistory *store = fix_history;
+  if (!store || list_built < 0 || !list) return;
+  const int nlocal = atom->nlocal;
+  const tagint *tag = atom->tag;
+  for (int i = 0; i < nlocal; ++i) store->npartner[i] = 0;
+  const int inum = list->inum;
+  const int *ilist = list->ilist;
+  const int *numneigh = list->numneigh;
+  int **firstneigh = list->firstneigh;
+  bool fresh;
+  for (int ii = 0; ii < inum; ++ii) {
+    const int i = ilist[ii];
+    const int *jlist = firstneigh[i];
+    const int jnum = numneigh[i];
+    const int e0 = loffset[ii];
+    for (int jj = 0; jj < jnum; ++jj) {
+      const int e = e0 + jj;
+      if (!ltouch[e]) continue;
+      const int j = jlist[jj] & NEIGHMASK;
+      const double *h = lhist + (bigint) e * NHIST;
+      double *hi = store->find_or_add(i, tag[j], fresh);
+      for (int s = 0; s < NHIST; ++s) hi[s] = h[s];
+      if (j < nlocal) {
+        double *hj = store->find_or_add(j, tag[i], fresh);
+        for (int s = 0; s < NHIST; ++s) hj[s] = h[s];
+      }
+    }
+  }
+}
+
+/* ----------------------------------------------------------------------
+   number of contacts of each local atom, from the working copy
+------------------------------------------------------------------------- */
+
+void PairRubble::count_contacts(double *per_atom)
+{
+  const int nlocal = atom->nlocal;
+  for (int i = 0; i < nlocal; ++i) per_atom[i] = 0.0;
+  if (list_built < 0 || !list) return;
+  const int inum = list->inum;
+  for (int ii = 0; ii < inum; ++ii) {
+    const int i = list->ilist[ii];
+    const int *jlist = list->firstneigh[i];
+    const int jnum = list->numneigh[i];
+    for (int jj = 0; jj < jnum; ++jj) {
+      if (!ltouch[loffset[ii] + jj]) continue;
+      per_atom[i] += 1.0;
+      const int j = jlist[jj] & NEIGHMASK;
+      if (j < nlocal) per_atom[j] += 1.0;
+    }
+  }
 }
 
 /* ---------------------------------------------------------------------- */
@@ -245,6 +359,8 @@ void PairRubble::init_style()
     fix_history = dynamic_cast<FixRubbleHistory *>(
         modify->add_fix(std::string(HISTORY_ID) + " all rubble/history"));
   if (!fix_history) error->all(FLERR, "pair_style rubble: could not create its history fix");
+  fix_history->pair = this;
+  list_built = -1;    // the working copy is refilled from the store at the first force call
 
   // Largest radius and smallest mass of each type: the first sets the neighbour cutoff, the
   // second the collision time of the lightest contact.
@@ -359,6 +475,8 @@ void PairRubble::compute(int eflag, int vflag)
   double maxratio = 0.0, kn_needed = 0.0;
   int nonfinite = 0;
 
+  if (neighbor->lastcall != list_built || !lhist) working_from_store();
+
   const int inum = list->inum;
   const int *ilist = list->ilist;
   const int *numneigh = list->numneigh;
@@ -371,6 +489,7 @@ void PairRubble::compute(int eflag, int vflag)
     const int itype = type[i];
     const int *jlist = firstneigh[i];
     const int jnum = numneigh[i];
+    const int e0 = loffset[ii];
 
     for (int jj = 0; jj < jnum; ++jj) {
       const int j = jlist[jj] & NEIGHMASK;
@@ -379,19 +498,22 @@ void PairRubble::compute(int eflag, int vflag)
       const double delz = zi - x[j][2];
       const double rsq = delx * delx + dely * dely + delz * delz;
       const double radsum = ri + radius[j];
+      const int e = e0 + jj;
+      double *h = lhist + (bigint) e * NHIST;
 
       if (rsq >= radsum * radsum) {
-        // Not touching: a contact that existed has just ended; erase its history.
-        if (store->npartner[i]) {
-          double h[NHIST];
-          if (store->take(i, tag[j], h)) {
-            if (j < nlocal) store->remove(j, tag[i]);
-            // count each ended contact once: on the processor of its smaller id if it straddles
-            if (j < nlocal || tag[i] < tag[j])
-              erased_local += spring_energy(params[itype][type[j]], ri, radius[j], h);
-          }
+        // Not touching: a contact that existed has just ended; its history is erased.
+        if (ltouch[e]) {
+          ltouch[e] = 0;
+          // count each ended contact once: on the processor of its smaller id if it straddles
+          if (j < nlocal || tag[i] < tag[j])
+            erased_local += spring_energy(params[itype][type[j]], ri, radius[j], h);
         }
         continue;
+      }
+      if (!ltouch[e]) {
+        ltouch[e] = 1;
+        for (int s = 0; s < NHIST; ++s) h[s] = 0.0;
       }
       if (tag[i] == tag[j])
         error->one(FLERR, "pair_style rubble: atom {} touches its own periodic image", tag[i]);
@@ -405,23 +527,8 @@ void PairRubble::compute(int eflag, int vflag)
       Geometry g;
       contact_geometry(x[a], x[b], radius[a], radius[b], rmass[a], rmass[b], g);
 
-      bool fresh = false;
-      store->find_or_add(i, tag[j], fresh);
-      if (j < nlocal) store->find_or_add(j, tag[i], fresh);
-      double *hi = store->find(i, tag[j]);    // after both lookups: storage may have grown
-      double h[NHIST];
-      for (int s = 0; s < NHIST; ++s) h[s] = hi[s];
-
       Result r;
       evaluate_contact(p, g, v[a], v[b], omega[a], omega[b], dt, advance, h, r);
-
-      if (advance) {
-        for (int s = 0; s < NHIST; ++s) hi[s] = h[s];
-        if (j < nlocal) {
-          double *hj = store->find(j, tag[i]);
-          for (int s = 0; s < NHIST; ++s) hj[s] = h[s];
-        }
-      }
 
       // force on i: +F if i is a, -F otherwise
       const double sgn = i_first ? 1.0 : -1.0;
@@ -445,10 +552,10 @@ void PairRubble::compute(int eflag, int vflag)
         }
       }
 
-      const double ratio = g.delta / MIN(ri, radius[j]);
-      if (ratio > maxratio) {
-        maxratio = ratio;
-        kn_needed = p.kn * ratio / 0.01;
+      const double rmin = MIN(ri, radius[j]);
+      if (g.delta > maxratio * rmin) {
+        maxratio = g.delta / rmin;
+        kn_needed = p.kn * maxratio / 0.01;
       }
       if (!std::isfinite(fx + fy + fz + r.ta[0] + r.ta[1] + r.ta[2])) nonfinite = 1;
 
@@ -494,6 +601,8 @@ void PairRubble::compute(int eflag, int vflag)
 
   if (reuse) store->restore_forces(nlocal, f, torque);
   store->save_forces(nlocal, f, torque, x, step);
+  // a restart file written at the end of this step must hold the current history
+  if (output->restart_flag && output->next_restart == step) store_from_working();
   if (record) records_at = step;
 
   if (setup || step % check_every == 0) check_run_state(maxratio, kn_needed, nonfinite);

@@ -149,7 +149,7 @@ def main():
         spin_radius, spin_fraction, ks = 60.0, 0.05, [1, 5, 20]
     else:
         sizes, thetas, nrun = [2000, 8000, 18000, 64000], [0.2, 0.3, 0.5, 0.7, 1.0], 3
-        spin_radius, spin_fraction, ks = 100.0, 1.0, [1, 2, 5, 10, 20]
+        spin_radius, spin_fraction, ks = 60.0, 1.0, [1, 2, 5, 10, 20]
 
     print(f"# fix gravity/tree benchmark ({platform.machine()}, {platform.processor() or ''}"
           f" 1 MPI rank, LAMMPS {runtime.lammps_version()})\n")

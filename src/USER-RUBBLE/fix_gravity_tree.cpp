@@ -190,7 +190,8 @@ __attribute__((target("avx2,fma"))) void pc_avx2(const double *const *c, int lo,
   __m256d ax = zero, ay = zero, az = zero, ph = zero;
   int l = lo;
   for (; l + 4 <= hi; l += 4) {
-    auto ld = [c, l](int r) { return _mm256_loadu_pd(c[r] + l); };
+// a lambda would not inherit the target attribute
+#define ld(r) _mm256_loadu_pd(c[r] + l)
     const __m256d dx = vx - ld(0), dy = vy - ld(1), dz = vz - ld(2);
     const __m256d r2 = dx * dx + dy * dy + dz * dz;
     const __m256d rinv = one / _mm256_sqrt_pd(r2);
@@ -234,6 +235,7 @@ __attribute__((target("avx2,fma"))) void pc_avx2(const double *const *c, int lo,
     az += radial * dz + ez;
     ph -= p;
   }
+#undef ld
   f.ax += hsum(ax);
   f.ay += hsum(ay);
   f.az += hsum(az);
@@ -820,24 +822,43 @@ void FixGravityTree::eval_targets(int first, int count, double &npp, double &npc
   }
   for (int r = 0; r < CSTRIDE; ++r) rows[r] = csoa.data() + (size_t) r * nc;
 
+  // the particle sources as one contiguous list (one long vector loop instead of many short
+  // ones); direct mode has a single range and uses the tree-order arrays in place
   const double *X = tx.data(), *Y = ty.data(), *Z = tz.data(), *M = gm.data();
+  int plo = 0, phi_ = 0;
+  if (nr == 1) {
+    plo = prange[0];
+    phi_ = prange[0] + prange[1];
+  } else if (nr > 1) {
+    psoa.resize(4 * (size_t) np);
+    double *PX = psoa.data(), *PY = PX + np, *PZ = PY + np, *PM = PZ + np;
+    int n = 0;
+    for (int r = 0; r < nr; ++r)
+      for (int l = prange[2 * r]; l < prange[2 * r] + prange[2 * r + 1]; ++l, ++n) {
+        PX[n] = tx[l];
+        PY[n] = ty[l];
+        PZ[n] = tz[l];
+        PM[n] = gm[l];
+      }
+    X = PX;
+    Y = PY;
+    Z = PZ;
+    M = PM;
+    phi_ = np;
+  }
   for (int j = first; j < first + count; ++j) {
     const int k = owned[j];
     if (k < 0) continue;
-    const double xi = X[j], yi = Y[j], zi = Z[j];
+    const double xi = tx[j], yi = ty[j], zi = tz[j];
     Field fl = {0.0, 0.0, 0.0, 0.0};
 #ifdef RUBBLE_GRAVITY_AVX2
     if (use_simd) {
-      for (int r = 0; r < nr; ++r)
-        pp_avx2(X, Y, Z, M, prange[2 * r], prange[2 * r] + prange[2 * r + 1], xi, yi, zi, eps2,
-                fl);
+      pp_avx2(X, Y, Z, M, plo, phi_, xi, yi, zi, eps2, fl);
       if (nc > 0) pc_avx2<ORDER>(rows, 0, nc, xi, yi, zi, fl);
     } else
 #endif
     {
-      for (int r = 0; r < nr; ++r)
-        pp_scalar(X, Y, Z, M, prange[2 * r], prange[2 * r] + prange[2 * r + 1], xi, yi, zi, eps2,
-                  fl);
+      pp_scalar(X, Y, Z, M, plo, phi_, xi, yi, zi, eps2, fl);
       if (nc > 0) pc_scalar<ORDER>(rows, 0, nc, xi, yi, zi, fl);
     }
     acc[3 * k] = gconst * fl.ax;
@@ -1140,6 +1161,6 @@ double FixGravityTree::memory_usage()
   bytes += sizeof(int) * (gsrc.capacity() + tperm.capacity() + owned.capacity() +
                           mine.capacity() + groups.capacity());
   bytes += sizeof(Cell) * cells.capacity() + sizeof(Moments) * moments.capacity();
-  bytes += sizeof(double) * (mpole.capacity() + csoa.capacity() + 3 * tx.capacity()) + sizeof(int) * (prange.capacity() + cidx.capacity());
+  bytes += sizeof(double) * (mpole.capacity() + csoa.capacity() + psoa.capacity() + 3 * tx.capacity()) + sizeof(int) * (prange.capacity() + cidx.capacity());
   return bytes;
 }

@@ -83,6 +83,7 @@ class FixGravityTree : public Fix {
   std::vector<int> cidx;        // accepted cells
   std::vector<double> mpole;    // per cell, CSTRIDE values: com (3), mass, q (6), o (10)
   std::vector<double> csoa;     // accepted cells of the current group, as CSTRIDE rows
+  std::vector<double> psoa;     // particle sources of the current group: x, y, z, m rows
   std::vector<double> tx, ty, tz;  // positions in tree order, structure of arrays
 
   // ---- stored field for reuse between refreshes (only when refresh_every > 1) ----

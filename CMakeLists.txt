@@ -128,5 +128,9 @@ target_link_libraries(rubbleplugin PRIVATE ${RUBBLE_LAMMPS_TARGETS})
 target_compile_definitions(rubbleplugin PRIVATE RUBBLE_BUILT_LAMMPS_NUM=${RUBBLE_BUILT_NUM}
                                                 RUBBLE_PACKAGE_VERSION="${PROJECT_VERSION}")
 target_compile_options(rubbleplugin PRIVATE -Wall -Wextra)
+# Only lammpsplugin_init is called from outside; hiding the rest lets the compiler inline the
+# contact kernels instead of calling them through the PLT.
+set_target_properties(rubbleplugin PROPERTIES CXX_VISIBILITY_PRESET hidden
+                      VISIBILITY_INLINES_HIDDEN ON)
 set_target_properties(rubbleplugin PROPERTIES PREFIX "" SUFFIX ".so"
                       LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})

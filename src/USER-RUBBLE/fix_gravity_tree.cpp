@@ -249,7 +249,8 @@ __attribute__((target("avx2,fma"))) void pc_avx2(const double *const *c, int lo,
 
 FixGravityTree::FixGravityTree(LAMMPS *lmp, int narg, char **arg) :
     Fix(lmp, narg, arg), gconst(6.674e-11), theta(0.5), order(3), mode(TREE), refresh_every(1),
-    soft(-1.0), eps2(0.0), use_simd(true), leafsize(8), groupsize(32), ntotal(0), depth(0), field_valid(false),
+    soft(-1.0), eps2(0.0), use_simd(true), leafsize(8), groupsize(32), ntotal(0), depth(0),
+    field_valid(false),
     last_refresh(-1), energy(0.0), energy_corr_local(0.0), energy_corr_step(-1),
     energy_step(-1), energy_now(0.0), time_last(0.0), time_total(0.0), nevals(0.0),
     inter_pp(0.0), inter_pc(0.0), treedepth_out(0.0), ncells_out(0.0)
@@ -1161,6 +1162,8 @@ double FixGravityTree::memory_usage()
   bytes += sizeof(int) * (gsrc.capacity() + tperm.capacity() + owned.capacity() +
                           mine.capacity() + groups.capacity());
   bytes += sizeof(Cell) * cells.capacity() + sizeof(Moments) * moments.capacity();
-  bytes += sizeof(double) * (mpole.capacity() + csoa.capacity() + psoa.capacity() + 3 * tx.capacity()) + sizeof(int) * (prange.capacity() + cidx.capacity());
+  bytes += sizeof(double) *
+      (mpole.capacity() + csoa.capacity() + psoa.capacity() + 3 * tx.capacity());
+  bytes += sizeof(int) * (prange.capacity() + cidx.capacity());
   return bytes;
 }

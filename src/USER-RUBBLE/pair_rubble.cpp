@@ -528,7 +528,7 @@ void PairRubble::compute(int eflag, int vflag)
       contact_geometry(x[a], x[b], radius[a], radius[b], rmass[a], rmass[b], g);
 
       Result r;
-      evaluate_contact(p, g, v[a], v[b], omega[a], omega[b], dt, advance, h, r);
+      evaluate_contact(p, g, v[a], v[b], omega[a], omega[b], dt, advance, h, r, eflag_either);
 
       // force on i: +F if i is a, -F otherwise
       const double sgn = i_first ? 1.0 : -1.0;

@@ -117,11 +117,13 @@ inline void contact_geometry(const double *xa, const double *xb, double ra, doub
   g.n[1] = dx[1] * inv;
   g.n[2] = dx[2] * inv;
   g.delta = ra + rb - g.d;
-  g.R = ra * rb / (ra + rb);
+  // one division for both reduced quantities
+  const double q = 1.0 / ((ra + rb) * (ma + mb));
+  g.R = ra * rb * (ma + mb) * q;
   // The contact point sits on the radical plane of the two spheres.
   g.la = 0.5 * (ra * ra - rb * rb + g.d * g.d) * inv;
   g.lb = g.d - g.la;
-  g.mstar = ma * mb / (ma + mb);
+  g.mstar = ma * mb * (ra + rb) * q;
 }
 
 // Velocity of b relative to a at the contact point: u = v_b - v_a - (l_b w_b + l_a w_a) x n.
@@ -160,13 +162,25 @@ inline void transport_spring(double *s, const double *n, double phi)
   p[0] += phi * nxp[0];
   p[1] += phi * nxp[1];
   p[2] += phi * nxp[2];
-  const double p2 = dot3(p, p);
-  // Relative tolerance: forces in SI scenes span 1e-3..1e8 N, so no absolute threshold fits.
-  if (p2 <= 1.0e-24 * s2) {
-    zero3(s);
-    return;
+  // |p|^2 = (s2 - sn^2)(1 + phi^2): the factor restoring the length is known in closed form.
+  // For the small turns of one time step its series to second order is exact to O(x^2) with
+  // x = sn^2/s2 + phi^2 (< 1e-5 here, so the relative error per step stays below ~1e-15); larger
+  // turns take the exact square root.
+  const double c = sn * sn / s2;
+  const double x = c + phi * phi;
+  double f;
+  if (x < 1.0e-5) {
+    f = 1.0 + 0.5 * c - 0.5 * phi * phi + 0.375 * c * c - 0.25 * c * phi * phi +
+        0.375 * phi * phi * phi * phi;
+  } else {
+    const double p2 = dot3(p, p);
+    // Relative tolerance: forces in SI scenes span 1e-3..1e8 N, so no absolute threshold fits.
+    if (p2 <= 1.0e-24 * s2) {
+      zero3(s);
+      return;
+    }
+    f = std::sqrt(s2 / p2);
   }
-  const double f = std::sqrt(s2 / p2);
   s[0] = p[0] * f;
   s[1] = p[1] * f;
   s[2] = p[2] * f;
@@ -303,9 +317,15 @@ struct Result {
 
 // Evaluate one contact in the canonical orientation a -> b. `hist` (NHIST doubles) holds the
 // springs; with advance = false (setup of a run) the springs are read but not changed.
-inline void evaluate_contact(const Params &p, const Geometry &g, const double *va,
+#if defined(__GNUC__)
+#define RUBBLE_HOT_INLINE inline __attribute__((always_inline))
+#else
+#define RUBBLE_HOT_INLINE inline
+#endif
+
+RUBBLE_HOT_INLINE void evaluate_contact(const Params &p, const Geometry &g, const double *va,
                              const double *vb, const double *wa, const double *wb, double dt,
-                             bool advance, double *hist, Result &r)
+                             bool advance, double *hist, Result &r, bool want_energy = true)
 {
   const double *n = g.n;
   double u[3];
@@ -344,7 +364,8 @@ inline void evaluate_contact(const Params &p, const Geometry &g, const double *v
   r.tb[1] = g.lb * nxf[1];
   r.tb[2] = g.lb * nxf[2];
 
-  double e = 0.5 * p.kn * g.delta * g.delta + 0.5 * p.ks * dot3(sslide, sslide);
+  double e = want_energy ? 0.5 * p.kn * g.delta * g.delta + 0.5 * p.ks * dot3(sslide, sslide)
+                         : 0.0;
   zero3(r.mr);
   zero3(r.mt);
   r.area = 0.0;
@@ -376,7 +397,8 @@ inline void evaluate_contact(const Params &p, const Geometry &g, const double *v
       r.ta[k] += m;
       r.tb[k] -= m;
     }
-    e += 0.5 * kr * dot3(sroll, sroll) + 0.5 * kt * hist[H_TWIST] * hist[H_TWIST];
+    if (want_energy)
+      e += 0.5 * kr * dot3(sroll, sroll) + 0.5 * kt * hist[H_TWIST] * hist[H_TWIST];
 
     if (p.cohesive) {
       r.area = 4.0 * br2;

@@ -22,7 +22,7 @@ typedef struct {
   void *handle;
 } lammpsplugin_t;
 typedef void (*lammpsplugin_regfunc)(lammpsplugin_t *, void *);
-void lammpsplugin_init(void *, void *, void *);
+__attribute__((visibility("default"))) void lammpsplugin_init(void *, void *, void *);
 }
 
 #include "error.h"
@@ -62,7 +62,7 @@ std::string version_text(int num)
 }
 }    // namespace
 
-extern "C" void lammpsplugin_init(void *lmpptr, void *handle, void *regfunc)
+extern "C" __attribute__((visibility("default"))) void lammpsplugin_init(void *lmpptr, void *handle, void *regfunc)
 {
   auto *lmp = static_cast<LAMMPS *>(lmpptr);
   auto register_plugin = reinterpret_cast<lammpsplugin_regfunc>(regfunc);

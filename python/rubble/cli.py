@@ -21,6 +21,9 @@ EXAMPLES = """examples:
 """
 
 
+DRIVER_MODULES = ("rubble.drivers.spinup", "rubble.drivers.triaxial", "rubble.drivers.sweep")
+
+
 class UserError(Exception):
     """A mistake on the command line or in an input; reported as 'Error: ...', exit 1."""
 
@@ -88,6 +91,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--outdir", default="demo-output", help="where outputs go")
     s.add_argument("-np", type=int, default=1, help="MPI ranks (default 1)")
     s.set_defaults(func=_cmd_demo)
+
+    # Subcommands of the drivers (triaxial, spin-up, sweeps): each module has register(sub).
+    import importlib
+
+    for name in DRIVER_MODULES:
+        try:
+            mod = importlib.import_module(name)
+        except ModuleNotFoundError as e:
+            if e.name != name:
+                raise
+            continue
+        mod.register(sub)
     return p
 
 

@@ -50,6 +50,9 @@ class PairRubble : public Pair {
   // (the model erases history at separation), summed over all processors since the pair began.
   double erased_energy();
 
+  // Coefficients of a type pair (after init_one has mixed them), for fixes reusing the laws.
+  const RubbleContact::Params &type_params(int i, int j) const { return params[i][j]; }
+
   // Smallest collision time over type pairs (lightest atoms of each type), for checks and docs.
   double min_collision_time() const { return tau_min; }
 

@@ -27,6 +27,25 @@
 #define RUBBLE_STYLE_LIST_GRAVITY
 #endif
 
-#define RUBBLE_STYLE_LIST RUBBLE_STYLE_LIST_CONTACT RUBBLE_STYLE_LIST_GRAVITY
+#if __has_include("fix_wall_triaxial.h") && !defined(RUBBLE_WITHOUT_TRIAXIAL)
+#include "fix_wall_triaxial.h"
+#define RUBBLE_STYLE_LIST_TRIAXIAL                                                              \
+  RUBBLE_STYLE("fix", "wall/triaxial", LAMMPS_NS::FixWallTriaxial,                              \
+               "servo-controlled walls for drained triaxial tests")
+#else
+#define RUBBLE_STYLE_LIST_TRIAXIAL
+#endif
+
+#if __has_include("fix_spinup.h") && !defined(RUBBLE_WITHOUT_SPINUP)
+#include "fix_spinup.h"
+#define RUBBLE_STYLE_LIST_SPINUP                                                                \
+  RUBBLE_STYLE("fix", "spinup", LAMMPS_NS::FixSpinup, "prescribed spin-up in a rotating frame")
+#else
+#define RUBBLE_STYLE_LIST_SPINUP
+#endif
+
+#define RUBBLE_STYLE_LIST                                                                       \
+  RUBBLE_STYLE_LIST_CONTACT RUBBLE_STYLE_LIST_GRAVITY RUBBLE_STYLE_LIST_TRIAXIAL                \
+      RUBBLE_STYLE_LIST_SPINUP
 
 #endif

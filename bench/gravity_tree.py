@@ -32,12 +32,13 @@ G = 6.674e-11
 
 
 def ball(lmp, n, seed=12345, radius=500.0):
+    b = 2 * radius
     lmp.commands_string(f"""
         clear
         units si
         atom_style sphere
         boundary f f f
-        region box block -{2 * radius} {2 * radius} -{2 * radius} {2 * radius} -{2 * radius} {2 * radius}
+        region box block -{b} {b} -{b} {b} -{b} {b}
         create_box 1 box
         region ball sphere 0 0 0 {radius} side in
         create_atoms 1 random {n} {seed} ball

@@ -77,7 +77,8 @@ def test_direct_and_theta0_equal_numpy_sum(lmp):
     m = _by_id(lmp, "rmass")
     assert m.max() / m.min() > 5.0
     fref, peref = _numpy_direct(x, m)
-    for args in ("mode direct", "theta 0", "theta 0 order 2 leaf 1 ngroup 1"):
+    for args in ("mode direct", "theta 0", "theta 0 order 2 leaf 1 ngroup 1",
+                 "mode direct simd no"):
         f, pe, vec = _gravity(lmp, args)
         assert np.abs(f - fref).max() <= 1e-12 * np.abs(fref).max(), args
         assert _relerr(f, fref).max() < 1e-12, args
@@ -198,7 +199,8 @@ def test_two_body_circular_orbit_period_and_energy(lmp, tmp_path):
     # period from the time the separation vector has turned by 10 full turns
     target = ang[0] + 10 * 2 * np.pi
     i = np.searchsorted(ang, target)
-    t10 = dt * (step[i - 1] + (target - ang[i - 1]) / (ang[i] - ang[i - 1]) * (step[i] - step[i - 1]))
+    frac = (target - ang[i - 1]) / (ang[i] - ang[i - 1])
+    t10 = dt * (step[i - 1] + frac * (step[i] - step[i - 1]))
     assert t10 / 10 == pytest.approx(period, rel=1e-4)
     drift = abs(e[-1] - e[0]) / abs(e[0])
     assert drift < 1e-6 and np.abs(e - e[0]).max() / abs(e[0]) < 1e-6

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import ctypes
 import os
-import re
 import shutil
 import subprocess
 import sys
@@ -163,6 +162,8 @@ def run_deck(
         When LAMMPS exits with an error; the message is LAMMPS' ERROR line.
     """
     deck = Path(deck).resolve()
+    if not deck.is_file():
+        raise FileNotFoundError(f"input deck {deck} not found")
     cmd = lmp_command(nprocs) + ["-in", str(deck), "-nocite"]
     cmd += ["-log", log if log else "none"]
     for k, v in (variables or {}).items():
@@ -170,8 +171,17 @@ def run_deck(
     cmd += list(extra_args)
     kw = dict(cwd=str(cwd or deck.parent), env=lmp_environment(), timeout=timeout)
     if screen:
-        proc = subprocess.run(cmd, text=True, **kw)
-        out = ""
+        # echo LAMMPS' screen output as it comes, and keep it for the error message
+        lines = []
+        with subprocess.Popen(cmd, text=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                              cwd=kw["cwd"], env=kw["env"]) as p:
+            assert p.stdout is not None
+            for line in p.stdout:
+                sys.stdout.write(line)
+                lines.append(line)
+            p.wait(timeout=timeout)
+        proc = subprocess.CompletedProcess(cmd, p.returncode, "".join(lines), "")
+        out = proc.stdout
     else:
         proc = subprocess.run(cmd, text=True, capture_output=True, **kw)
         out = proc.stdout + proc.stderr
@@ -209,5 +219,3 @@ def lammps_version() -> str:
     """Version string of the LAMMPS wheel, e.g. '2025.7.22.4.0'."""
     return metadata.version("lammps")
 
-
-_ver_re = re.compile(r"LAMMPS \((.*?)\)")

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import ctypes
 import os
+import shlex
 import shutil
 import subprocess
 import sys
@@ -88,13 +89,24 @@ def lmp_environment(base: Optional[Mapping[str, str]] = None) -> dict:
         env["LD_LIBRARY_PATH"] = os.pathsep.join(
             p for p in (str(lib.parent), env.get("LD_LIBRARY_PATH", "")) if p
         )
+    if "RUBBLE_LMP" in env and "LAMMPS_PLUGIN_PATH" in env and "RUBBLE_PLUGIN" not in env:
+        return env  # a site LAMMPS with its own plugin path
     env["LAMMPS_PLUGIN_PATH"] = str(find_plugin().parent)
     env.setdefault("OMP_NUM_THREADS", "1")
     return env
 
 
 def lmp_command(nprocs: int = 1) -> list:
-    """Command line that starts the LAMMPS executable on ``nprocs`` MPI ranks."""
+    """Command line that starts the LAMMPS executable on ``nprocs`` MPI ranks.
+
+    On a cluster, ``$RUBBLE_LMP`` names the site LAMMPS executable and ``$RUBBLE_MPIRUN`` its
+    launcher (e.g. ``srun`` or ``mpirun -np {n}``; ``{n}`` is replaced by the rank count).
+    """
+    site_lmp = os.environ.get("RUBBLE_LMP")
+    site_run = os.environ.get("RUBBLE_MPIRUN")
+    if site_lmp or site_run:
+        launcher = shlex.split(site_run.replace("{n}", str(nprocs))) if site_run else []
+        return launcher + [site_lmp or "lmp"]
     exe = lammps_package_dir() / "lmp"
     if not exe.is_file():
         found = shutil.which("lmp")

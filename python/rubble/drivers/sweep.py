@@ -1,0 +1,470 @@
+"""Parameter sweeps: the SPEC section 9 grids (or any grid in a file), run locally or on a cluster.
+
+A sweep is a list of *cases*. A case is one run of one driver: a triaxial test at one confining
+pressure, or a critical-spin search at one bulk density, for one contact-parameter set. Cases are
+independent, so they run several at a time (each with its own MPI ranks) or as a SLURM job array.
+
+Every finished case writes ``<outdir>/cases/<case-id>/result.json`` atomically (write to a
+temporary file, then rename), so an interrupted sweep restarted with the same command skips the
+finished cases and redoes only the rest. ``rubble sweep collect`` aggregates the results into CSV
+and Markdown tables shaped like the two grids, fits Drucker-Prager lines per parameter set, and
+draws the figures.
+
+Case kinds and what runs them (a ``module:function`` taking ``(params, preset, workdir, nprocs)``
+and returning a JSON-able dict):
+
+- ``triaxial``: params ``mu_s, beta, c, sigma3``; returns at least ``E, nu, sigma1_peak,
+  sigma3, I1, sqrtJ2`` (the failure point).
+- ``spinup``: params ``mu_s, beta, c, rho_bulk``; returns at least ``T_c`` (hours) and the
+  failure point ``I1, sqrtJ2`` of the critical RVE.
+- any ``module:function`` given with ``--runner`` (used by the tests with a synthetic model).
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import csv
+import importlib
+import itertools
+import json
+import math
+import os
+import shlex
+import sys
+import tempfile
+import time
+import traceback
+from pathlib import Path
+from typing import Callable, Dict, Iterable, List, Optional, Sequence
+
+RUNNERS = {
+    "triaxial": "rubble.drivers.triaxial:sweep_case",
+    "spinup": "rubble.drivers.spinup:sweep_case",
+}
+
+PRESETS = ("test", "low", "paper")
+
+# ----------------------------------------------------------------------------- the SPEC 9 grids
+
+TRIAXIAL_PRESSURES = (50e3, 100e3, 200e3)
+SPINUP_DENSITIES = (1800.0, 2400.0, 3000.0)
+
+
+def triaxial_parameter_sets() -> List[dict]:
+    """SPEC 9, triaxial: mu_S x beta with c = 0, then the cohesion series at mu_S = beta = 0.5."""
+    sets = [dict(mu_s=m, beta=b, c=0.0) for m in (0.3, 0.5, 1.0) for b in (0.3, 0.5, 0.7, 1.0)]
+    sets += [dict(mu_s=0.5, beta=0.5, c=c) for c in (31.4e3, 94.2e3, 156.8e3, 219.5e3, 313.8e3)]
+    return sets
+
+
+def spinup_parameter_sets() -> List[dict]:
+    """SPEC 9, spin-up: mu_S x beta with c = 0, then the cohesion series at mu_S = beta = 0.5."""
+    sets = [dict(mu_s=m, beta=b, c=0.0) for m in (0.5, 1.0) for b in (0.3, 0.5, 0.7)]
+    sets += [dict(mu_s=0.5, beta=0.5, c=c) for c in (100.0, 200.0, 400.0, 800.0, 1600.0)]
+    return sets
+
+
+def spec_cases(kind: str) -> List[dict]:
+    """All cases of one SPEC 9 grid (parameter sets x pressures or densities)."""
+    if kind == "triaxial":
+        return [dict(p, sigma3=s) for p in triaxial_parameter_sets() for s in TRIAXIAL_PRESSURES]
+    if kind == "spinup":
+        return [dict(p, rho_bulk=r) for p in spinup_parameter_sets() for r in SPINUP_DENSITIES]
+    raise ValueError(f"unknown grid kind {kind!r} (expected triaxial or spinup)")
+
+
+def load_grid(path: os.PathLike | str) -> dict:
+    """Read a grid file (JSON).
+
+    Either an explicit list, ``{"kind": "triaxial", "cases": [{...}, ...]}``, or a Cartesian
+    product, ``{"kind": "spinup", "grid": {"mu_s": [0.5, 1.0], "beta": [0.5], "c": [0],
+    "rho_bulk": [2400]}}``. An optional ``"runner": "module:function"`` overrides the kind's.
+    """
+    spec = json.loads(Path(path).read_text())
+    if "kind" not in spec:
+        raise ValueError(f"{path}: grid file needs a 'kind'")
+    if "cases" in spec:
+        cases = [dict(c) for c in spec["cases"]]
+    elif "grid" in spec:
+        keys = list(spec["grid"])
+        cases = [dict(zip(keys, vals)) for vals in itertools.product(*(spec["grid"][k] for k in keys))]
+    else:
+        raise ValueError(f"{path}: grid file needs 'cases' or 'grid'")
+    if not cases:
+        raise ValueError(f"{path}: the grid has no cases")
+    return dict(kind=spec["kind"], cases=cases, runner=spec.get("runner"))
+
+
+def case_id(params: dict) -> str:
+    """A stable, readable directory name for a case: keys sorted, values in %g."""
+    parts = []
+    for k in sorted(params):
+        v = params[k]
+        parts.append(f"{k}={v:g}" if isinstance(v, (int, float)) else f"{k}={v}")
+    return "_".join(parts).replace("/", "-")
+
+
+# ----------------------------------------------------------------------------- running cases
+
+
+def resolve_runner(spec: str) -> Callable:
+    mod, _, fn = spec.partition(":")
+    if not fn:
+        raise ValueError(f"runner {spec!r} must be 'module:function'")
+    return getattr(importlib.import_module(mod), fn)
+
+
+def write_json_atomic(path: Path, data: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".json")
+    with os.fdopen(fd, "w") as fh:
+        json.dump(data, fh, indent=1, sort_keys=True)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def result_path(outdir: Path, params: dict) -> Path:
+    return outdir / "cases" / case_id(params) / "result.json"
+
+
+def run_case(runner: str, params: dict, preset: str, outdir: Path, nprocs: int) -> dict:
+    """Run one case unless its result exists; returns the result (with timing)."""
+    rp = result_path(outdir, params)
+    if rp.exists():
+        return json.loads(rp.read_text())
+    work = rp.parent
+    work.mkdir(parents=True, exist_ok=True)
+    t0 = time.time()
+    res = resolve_runner(runner)(dict(params), preset, work, nprocs)
+    out = dict(params=params, preset=preset, result=res, wall_seconds=time.time() - t0,
+               nprocs=nprocs)
+    write_json_atomic(rp, out)
+    return out
+
+
+class Progress:
+    """A plain progress bar on stderr (no dependency): done/total, elapsed, ETA."""
+
+    def __init__(self, total: int, label: str = "sweep", stream=sys.stderr):
+        self.total, self.label, self.stream = total, label, stream
+        self.done = 0
+        self.t0 = time.time()
+
+    def step(self, n: int = 1, note: str = "") -> None:
+        self.done += n
+        el = time.time() - self.t0
+        eta = el / self.done * (self.total - self.done) if self.done else float("nan")
+        width = 30
+        fill = int(width * self.done / max(self.total, 1))
+        bar = "#" * fill + "." * (width - fill)
+        self.stream.write(f"\r{self.label} [{bar}] {self.done}/{self.total} "
+                          f"{el:6.0f} s elapsed, ETA {eta:6.0f} s {note[:40]:<40}")
+        if self.done >= self.total:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def run_sweep(kind: str, cases: Sequence[dict], outdir: Path, preset: str = "test",
+              jobs: int = 1, nprocs: int = 1, runner: Optional[str] = None,
+              progress: bool = True) -> List[dict]:
+    """Run every case not yet finished, ``jobs`` at a time, each on ``nprocs`` MPI ranks.
+
+    Returns the results of all cases (finished earlier or now). A failing case is reported and
+    recorded in ``<case>/error.txt``; the others go on, and the sweep raises at the end.
+    """
+    runner = runner or RUNNERS.get(kind)
+    if runner is None:
+        raise ValueError(f"no runner for kind {kind!r}; give one with --runner module:function")
+    if preset not in PRESETS:
+        raise ValueError(f"preset must be one of {PRESETS}, got {preset!r}")
+    outdir.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(outdir / "sweep.json", dict(kind=kind, runner=runner, preset=preset,
+                                                  cases=list(cases)))
+    todo = [c for c in cases if not result_path(outdir, c).exists()]
+    bar = Progress(len(cases), label=f"{kind} sweep") if progress else None
+    if bar:
+        bar.step(len(cases) - len(todo), "(finished earlier)")
+    failures = []
+    with cf.ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
+        futs = {pool.submit(run_case, runner, c, preset, outdir, nprocs): c for c in todo}
+        for fut in cf.as_completed(futs):
+            c = futs[fut]
+            try:
+                fut.result()
+                note = case_id(c)
+            except Exception as e:  # noqa: BLE001 - recorded per case, re-raised below
+                err = result_path(outdir, c).parent / "error.txt"
+                err.write_text("".join(traceback.format_exception(e)))
+                failures.append((c, e))
+                note = f"FAILED {case_id(c)}"
+            if bar:
+                bar.step(1, note)
+    if failures:
+        names = ", ".join(case_id(c) for c, _ in failures)
+        raise RuntimeError(f"{len(failures)} case(s) failed (see their error.txt): {names}")
+    return [json.loads(result_path(outdir, c).read_text()) for c in cases]
+
+
+# ----------------------------------------------------------------------------- SLURM
+
+
+def write_slurm(kind: str, cases: Sequence[dict], outdir: Path, preset: str, nprocs: int,
+                runner: Optional[str] = None, time_limit: str = "24:00:00",
+                extra: Sequence[str] = ()) -> Path:
+    """Write ``sweep.sbatch``: one array task a case, each on ``nprocs`` tasks.
+
+    The tasks run ``rubble sweep case`` with the same decks as a local sweep. LAMMPS is started
+    as ``$RUBBLE_MPIRUN $RUBBLE_LMP`` (defaults ``srun`` and ``lmp``: the site LAMMPS with the
+    plugin on ``LAMMPS_PLUGIN_PATH``).
+    """
+    runner = runner or RUNNERS[kind]
+    outdir.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(outdir / "sweep.json", dict(kind=kind, runner=runner, preset=preset,
+                                                  cases=list(cases)))
+    lines = [
+        "#!/bin/bash",
+        f"#SBATCH --job-name=rubble-{kind}",
+        f"#SBATCH --array=0-{len(cases) - 1}",
+        f"#SBATCH --ntasks={nprocs}",
+        f"#SBATCH --time={time_limit}",
+        f"#SBATCH --output={outdir}/slurm-%A_%a.out",
+        *[f"#SBATCH {e}" for e in extra],
+        "",
+        "# finished cases are skipped, so the array can be resubmitted as it is",
+        'export RUBBLE_MPIRUN="${RUBBLE_MPIRUN:-srun}"',
+        'export RUBBLE_LMP="${RUBBLE_LMP:-lmp}"',
+        f"rubble sweep case --sweep {shlex.quote(str(outdir / 'sweep.json'))} "
+        f"--index $SLURM_ARRAY_TASK_ID -np {nprocs}",
+        "",
+    ]
+    path = outdir / "sweep.sbatch"
+    path.write_text("\n".join(lines))
+    return path
+
+
+# ----------------------------------------------------------------------------- aggregation
+
+def _group(results: Iterable[dict], inner: str) -> Dict[tuple, List[dict]]:
+    groups: Dict[tuple, List[dict]] = {}
+    for r in results:
+        p = dict(r["params"])
+        p.pop(inner, None)
+        key = tuple(sorted(p.items()))
+        groups.setdefault(key, []).append(r)
+    return groups
+
+
+def _fit(points: List[dict]):
+    from ..analysis.strength import DruckerPragerFit
+
+    i1 = [p["result"]["I1"] for p in points]
+    sj = [p["result"]["sqrtJ2"] for p in points]
+    if len(points) < 3:
+        return None
+    return DruckerPragerFit(0.90).compute(i1, sj)
+
+
+def _fmt(x, spec=".3g"):
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "-"
+    return format(x, spec)
+
+
+def collect(outdir: Path, write: bool = True) -> dict:
+    """Aggregate the finished cases of a sweep into tables (CSV, Markdown) and figures."""
+    meta = json.loads((outdir / "sweep.json").read_text())
+    kind = meta["kind"]
+    results = [json.loads(result_path(outdir, c).read_text()) for c in meta["cases"]
+               if result_path(outdir, c).exists()]
+    inner = "sigma3" if kind == "triaxial" else "rho_bulk"
+    rows = []
+    inner_values = sorted({r["params"][inner] for r in results if inner in r["params"]})
+    for key, pts in _group(results, inner).items():
+        pts = sorted(pts, key=lambda r: r["params"].get(inner, 0))
+        row = dict(key)
+        for p in pts:
+            v = p["params"].get(inner)
+            if kind == "triaxial":
+                row[f"E@{v / 1e3:g}kPa"] = p["result"].get("E")
+                row[f"nu@{v / 1e3:g}kPa"] = p["result"].get("nu")
+            else:
+                row[f"T_c@{v / 1e3:g}"] = p["result"].get("T_c")
+        fit = _fit(pts) if all("I1" in p["result"] for p in pts) else None
+        if fit is not None:
+            lo, hi = fit.phi_ci
+            clo, chi = fit.C_ci
+            row.update(phi=fit.phi, phi_lo=lo, phi_hi=hi, C=fit.C, C_lo=clo, C_hi=chi)
+        row["cases"] = len(pts)
+        row["wall_s"] = sum(p.get("wall_seconds", 0.0) for p in pts)
+        rows.append(row)
+    rows.sort(key=lambda r: (r.get("c", 0), r.get("mu_s", 0), r.get("beta", 0)))
+    out = dict(kind=kind, rows=rows, n_results=len(results), n_cases=len(meta["cases"]),
+               inner_values=inner_values)
+    if write:
+        _write_tables(outdir, out)
+        _write_figures(outdir, out)
+    return out
+
+
+def _columns(rows: List[dict]) -> List[str]:
+    cols: List[str] = []
+    for r in rows:
+        for k in r:
+            if k not in cols:
+                cols.append(k)
+    return cols
+
+
+def _write_tables(outdir: Path, agg: dict) -> None:
+    rows = agg["rows"]
+    cols = _columns(rows)
+    with open(outdir / f"{agg['kind']}_table.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols)
+        w.writeheader()
+        for r in rows:
+            w.writerow(r)
+    # Markdown: parameters, then per-pressure/density values, then phi and C with 90% CIs
+    base = [c for c in ("mu_s", "beta", "c") if c in cols]
+    inner_cols = [c for c in cols if "@" in c]
+    head = base + inner_cols + (["phi (deg) [90% CI]", "C (Pa) [90% CI]"] if "phi" in cols else [])
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        cells = [_fmt(r.get(c)) for c in base + inner_cols]
+        if "phi" in cols:
+            cells.append(f"{_fmt(r.get('phi'), '.1f')} [{_fmt(r.get('phi_lo'), '.1f')}, "
+                         f"{_fmt(r.get('phi_hi'), '.1f')}]")
+            cells.append(f"{_fmt(r.get('C'))} [{_fmt(r.get('C_lo'))}, {_fmt(r.get('C_hi'))}]")
+        lines.append("| " + " | ".join(cells) + " |")
+    unit = "E in Pa; nu dimensionless" if agg["kind"] == "triaxial" else "T_c in hours; @ bulk density in g/cc"
+    lines.append("")
+    lines.append(f"{agg['n_results']} of {agg['n_cases']} cases finished; {unit}.")
+    (outdir / f"{agg['kind']}_table.md").write_text("\n".join(lines) + "\n")
+
+
+def _write_figures(outdir: Path, agg: dict) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    rows = [r for r in agg["rows"] if r.get("phi") is not None]
+    if not rows:
+        return
+    fig = Figure(figsize=(5, 3.6))
+    ax = fig.subplots()
+    fric = [r for r in rows if r.get("c", 0) == 0]
+    for mu in sorted({r["mu_s"] for r in fric}):
+        sel = sorted((r for r in fric if r["mu_s"] == mu), key=lambda r: r["beta"])
+        b = [r["beta"] for r in sel]
+        phi = [r["phi"] for r in sel]
+        err = [[r["phi"] - r["phi_lo"] for r in sel], [r["phi_hi"] - r["phi"] for r in sel]]
+        ax.errorbar(b, phi, yerr=err, marker="o", capsize=3, label=f"mu_S = {mu:g}")
+    ax.set_xlabel("shape parameter beta")
+    ax.set_ylabel("friction angle phi (deg)")
+    ax.set_title(f"{agg['kind']}: friction angle, 90% CI")
+    if fric:
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(outdir / f"{agg['kind']}_phi.png", dpi=130)
+
+    coh = sorted((r for r in rows if r.get("c", 0) > 0), key=lambda r: r["c"])
+    if coh:
+        fig = Figure(figsize=(5, 3.6))
+        ax = fig.subplots()
+        cc = [r["c"] for r in coh]
+        C = [r["C"] for r in coh]
+        err = [[r["C"] - r["C_lo"] for r in coh], [r["C_hi"] - r["C"] for r in coh]]
+        ax.errorbar(cc, C, yerr=err, marker="s", capsize=3)
+        ax.set_xlabel("interparticle cohesion c (Pa)")
+        ax.set_ylabel("bulk cohesion C (Pa)")
+        ax.set_title(f"{agg['kind']}: bulk cohesion, 90% CI")
+        fig.tight_layout()
+        fig.savefig(outdir / f"{agg['kind']}_cohesion.png", dpi=130)
+
+
+# ----------------------------------------------------------------------------- command line
+
+EXAMPLES = """examples:
+  rubble sweep run --grid triaxial --preset test --outdir sweeps/tri -j 2
+  rubble sweep run --grid spinup --preset low --outdir sweeps/spin -j 1 -np 2
+  rubble sweep run --grid my-grid.json --outdir sweeps/mine
+  rubble sweep slurm --grid spinup --preset paper -np 64 --outdir /scratch/me/spin
+  rubble sweep collect --outdir sweeps/tri
+"""
+
+
+def _cases_from_args(args):
+    if args.grid in ("triaxial", "spinup"):
+        return args.grid, spec_cases(args.grid), args.runner
+    g = load_grid(args.grid)
+    return g["kind"], g["cases"], args.runner or g["runner"]
+
+
+def _cmd_run(args) -> int:
+    kind, cases, runner = _cases_from_args(args)
+    out = Path(args.outdir)
+    run_sweep(kind, cases, out, preset=args.preset, jobs=args.jobs, nprocs=args.np,
+              runner=runner, progress=not args.quiet)
+    agg = collect(out)
+    print(f"{agg['n_results']} cases done; tables: {out}/{kind}_table.md, {out}/{kind}_table.csv")
+    return 0
+
+
+def _cmd_slurm(args) -> int:
+    kind, cases, runner = _cases_from_args(args)
+    path = write_slurm(kind, cases, Path(args.outdir), args.preset, args.np, runner=runner,
+                       time_limit=args.time, extra=args.sbatch or ())
+    print(f"wrote {path} ({len(cases)} array tasks); submit with: sbatch {path}")
+    return 0
+
+
+def _cmd_case(args) -> int:
+    meta = json.loads(Path(args.sweep).read_text())
+    c = meta["cases"][args.index]
+    run_case(meta["runner"], c, meta["preset"], Path(args.sweep).parent, args.np)
+    return 0
+
+
+def _cmd_collect(args) -> int:
+    out = Path(args.outdir)
+    agg = collect(out)
+    print((out / f"{agg['kind']}_table.md").read_text())
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("sweep", help="parameter sweeps (local or SLURM) and their tables",
+                       epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    s = p.add_subparsers(dest="sweep_command", metavar="ACTION", required=True)
+
+    def common(q):
+        q.add_argument("--grid", required=True,
+                       help="'triaxial' or 'spinup' (the SPEC 9 grids) or a grid JSON file")
+        q.add_argument("--preset", default="test", choices=PRESETS, help="resolution preset")
+        q.add_argument("--outdir", required=True, help="sweep directory (resumable)")
+        q.add_argument("-np", type=int, default=1, help="MPI ranks per case")
+        q.add_argument("--runner", default=None, help="module:function running one case")
+
+    q = s.add_parser("run", help="run the cases not yet finished, then collect")
+    common(q)
+    q.add_argument("-j", "--jobs", type=int, default=1, help="cases at a time")
+    q.add_argument("--quiet", action="store_true", help="no progress bar")
+    q.set_defaults(func=_cmd_run)
+
+    q = s.add_parser("slurm", help="write a SLURM job array for the sweep")
+    common(q)
+    q.add_argument("--time", default="24:00:00", help="time limit per case")
+    q.add_argument("--sbatch", action="append", help="extra #SBATCH line (repeatable)")
+    q.set_defaults(func=_cmd_slurm)
+
+    q = s.add_parser("case", help="run one case of a sweep (used by the SLURM array)")
+    q.add_argument("--sweep", required=True, help="sweep.json written by 'run' or 'slurm'")
+    q.add_argument("--index", type=int, required=True)
+    q.add_argument("-np", type=int, default=1)
+    q.set_defaults(func=_cmd_case)
+
+    q = s.add_parser("collect", help="aggregate finished cases into tables and figures")
+    q.add_argument("--outdir", required=True)
+    q.set_defaults(func=_cmd_collect)

@@ -1,0 +1,104 @@
+"""rubble sweep: grids, resumability, tables and figures, SLURM emission."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from rubble.drivers import sweep
+
+HERE = Path(__file__).resolve().parent
+
+
+def test_spec_grids_have_the_published_shape():
+    tri = sweep.spec_cases("triaxial")
+    spin = sweep.spec_cases("spinup")
+    assert len(sweep.triaxial_parameter_sets()) == 3 * 4 + 5 and len(tri) == 17 * 3
+    assert len(sweep.spinup_parameter_sets()) == 2 * 3 + 5 and len(spin) == 11 * 3
+    assert {c["sigma3"] for c in tri} == {50e3, 100e3, 200e3}
+    assert {c["rho_bulk"] for c in spin} == {1800.0, 2400.0, 3000.0}
+    assert len({sweep.case_id(c) for c in tri}) == len(tri)
+
+
+def grid_file(tmp_path):
+    g = {"kind": "triaxial", "runner": "sweep_synthetic:case",
+         "grid": {"mu_s": [0.5, 1.0], "beta": [0.5], "c": [0.0], "sigma3": [50e3, 100e3, 200e3]}}
+    p = tmp_path / "grid.json"
+    p.write_text(json.dumps(g))
+    return p
+
+
+def rubble_cli(args, tmp_path, extra_env=None):
+    env = dict(os.environ, PYTHONPATH=str(HERE), **(extra_env or {}))
+    return subprocess.run([str(Path(sys.executable).parent / "rubble")] + args, cwd=tmp_path,
+                          env=env, capture_output=True, text=True)
+
+
+def test_sweep_end_to_end_resumes_after_interruption(tmp_path):
+    out = tmp_path / "sw"
+    args = ["sweep", "run", "--grid", str(grid_file(tmp_path)), "--outdir", str(out), "-j", "2"]
+    # first attempt: the 200 kPa cases crash, the others finish and are kept
+    first = rubble_cli(args, tmp_path, {"RUBBLE_TEST_CRASH_ON": "200000.0"})
+    assert first.returncode == 1 and "2 case(s) failed" in first.stderr
+    done = sorted(p.parent.name for p in out.glob("cases/*/result.json"))
+    assert len(done) == 4
+    calls_before = (out / "calls.log").read_text().count("\n")
+    assert calls_before == 6
+    # restart: only the two failed cases run again
+    second = rubble_cli(args, tmp_path)
+    assert second.returncode == 0, second.stderr
+    calls = (out / "calls.log").read_text().splitlines()
+    assert len(calls) == 8 and all("200000.0" in c for c in calls[6:])
+    # a third run has nothing to do
+    third = rubble_cli(args, tmp_path)
+    assert third.returncode == 0
+    assert len((out / "calls.log").read_text().splitlines()) == 8
+    # tables shaped like the grid, with the known friction angle recovered
+    rows = list(csv.DictReader(open(out / "triaxial_table.csv")))
+    assert len(rows) == 2
+    for r in rows:
+        expect = 32.0 + 10 * (float(r["mu_s"]) - 0.5)
+        assert float(r["phi"]) == pytest.approx(expect, abs=1e-6)
+        assert float(r["phi_lo"]) <= expect <= float(r["phi_hi"])
+        assert abs(float(r["C"])) < 1e-6 * 1e5
+        assert float(r["E@50kPa"]) == pytest.approx(1.5e7)
+    md = (out / "triaxial_table.md").read_text()
+    assert md.startswith("| mu_s | beta | c | E@50kPa | nu@50kPa")
+    assert "6 of 6 cases finished" in md
+    assert (out / "triaxial_phi.png").stat().st_size > 1000
+
+
+def test_slurm_array_matches_cases(tmp_path):
+    out = tmp_path / "sl"
+    r = rubble_cli(["sweep", "slurm", "--grid", "spinup", "--preset", "paper", "-np", "64",
+                    "--outdir", str(out)], tmp_path)
+    assert r.returncode == 0, r.stderr
+    text = (out / "sweep.sbatch").read_text()
+    assert "#SBATCH --array=0-32" in text and "#SBATCH --ntasks=64" in text
+    assert "rubble sweep case" in text and "--index $SLURM_ARRAY_TASK_ID" in text
+    meta = json.loads((out / "sweep.json").read_text())
+    assert len(meta["cases"]) == 33 and meta["preset"] == "paper"
+
+
+def test_one_slurm_task_runs_one_case(tmp_path):
+    out = tmp_path / "one"
+    g = grid_file(tmp_path)
+    meta = sweep.load_grid(g)
+    sweep.write_slurm(meta["kind"], meta["cases"], out, "test", 1, runner=meta["runner"])
+    r = rubble_cli(["sweep", "case", "--sweep", str(out / "sweep.json"), "--index", "4"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    done = list(out.glob("cases/*/result.json"))
+    assert len(done) == 1 and sweep.case_id(meta["cases"][4]) == done[0].parent.name
+
+
+def test_bad_grid_is_a_user_error(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"cases": []}))
+    r = rubble_cli(["sweep", "run", "--grid", str(bad), "--outdir", str(tmp_path / "x")], tmp_path)
+    assert r.returncode == 1 and r.stderr.startswith("Error: ") and "kind" in r.stderr

@@ -1,0 +1,428 @@
+"""Drained triaxial tests: prepare specimens, run the deck, turn the runs into E, nu, phi and C.
+
+Data flow: :func:`prepare` (SPEC section 6: power-law cloud, gravitational collapse in
+``inputs/triaxial/in.prepare``, box carved from the interior) -> ``specimen_<preset>.in`` ->
+:func:`run_test` (``inputs/triaxial/in.triaxial`` with ``fix wall/triaxial``) -> YAML thermo ->
+:class:`rubble.analysis.triaxial.TriaxialTest` -> :func:`strength` over three confining
+pressures -> :class:`rubble.analysis.strength.DruckerPragerFit`.
+
+Command line::
+
+    rubble triaxial prepare --preset small --outdir runs
+    rubble triaxial run --preset small --outdir runs --mu-s 0.5 --beta 0.5 --sigma3 1e5
+    rubble triaxial strength --preset small --outdir runs --mu-s 0.5 --beta 0.5 -np 2
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Dict, Optional, Sequence
+
+import numpy as np
+
+RHO_P = 3000.0         # particle density (kg/m^3), 3.0 g/cc
+KN_PAPER = 5.1e6       # N/m
+DT_PAPER = 3.6e-6      # s
+PRESSURES = (50e3, 100e3, 200e3)
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A specimen size. Radii follow dN/dr ~ r^-3 between r_min and r_max = 3 r_min."""
+
+    box: tuple          # specimen edges (m): x, y, z (z is the axial direction)
+    r_min: float = 0.006
+    r_max: float = 0.018
+    collapse_steps: int = 15000
+
+
+PRESETS: Dict[str, Preset] = {
+    # the paper's specimen: 340 x 340 x 720 mm, ~14,000 particles after carving
+    "paper": Preset((0.34, 0.34, 0.72), collapse_steps=30000),
+    # ~1,600 particles: half the paper's edges
+    "small": Preset((0.17, 0.17, 0.36), collapse_steps=18000),
+    # ~500 particles: the test suite's specimen (same grains, fewer of them)
+    "tiny": Preset((0.12, 0.12, 0.24), collapse_steps=15000),
+}
+
+DECK_DIR = Path(__file__).resolve().parents[3] / "inputs" / "triaxial"
+
+
+def _preset(name: str) -> Preset:
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise ValueError(f"unknown preset {name!r} (known: {', '.join(PRESETS)})") from None
+
+
+# --------------------------------------------------------------------------- stage 1: the cloud
+
+
+def power_law_radii(n: int, r_min: float, r_max: float, rng: np.random.Generator) -> np.ndarray:
+    """Radii with dN/dr ~ r^-3 on [r_min, r_max] (inverse-CDF sampling)."""
+    a, b = r_min**-2, r_max**-2
+    u = rng.random(n)
+    return (a - u * (a - b)) ** -0.5
+
+
+def random_cloud(radius_cloud: float, radii: np.ndarray, rng: np.random.Generator,
+                 max_tries: int = 2000):
+    """Place spheres at random without overlap inside a sphere (largest first).
+
+    Returns the positions of the placed spheres and their radii (a sphere that finds no place
+    in ``max_tries`` attempts is dropped).
+    """
+    r = np.sort(radii)[::-1]
+    cell = 2.0 * r.max()
+    grid: Dict[tuple, list] = {}
+    pos = []
+    keep = []
+    for k, rk in enumerate(r):
+        lim = radius_cloud - rk
+        for _ in range(max_tries):
+            p = rng.uniform(-lim, lim, 3)
+            if p @ p > lim * lim:
+                continue
+            c = tuple((p // cell).astype(int))
+            ok = True
+            for dx in (-1, 0, 1):
+                for dy in (-1, 0, 1):
+                    for dz in (-1, 0, 1):
+                        for j in grid.get((c[0] + dx, c[1] + dy, c[2] + dz), ()):
+                            q = pos[j]
+                            s = rk + r[keep[j]]
+                            d = p - q
+                            if d @ d < s * s:
+                                ok = False
+                                break
+                        if not ok:
+                            break
+                    if not ok:
+                        break
+                if not ok:
+                    break
+            if ok:
+                grid.setdefault(c, []).append(len(pos))
+                pos.append(p)
+                keep.append(k)
+                break
+    return np.array(pos), r[keep]
+
+
+def write_data(path: Path, x: np.ndarray, r: np.ndarray, box: np.ndarray) -> None:
+    """LAMMPS data file (atom_style sphere: id type diameter density x y z)."""
+    lines = ["USER-RUBBLE triaxial specimen (rubble.drivers.triaxial)", "",
+             f"{len(r)} atoms", "1 atom types", ""]
+    for d, ax in enumerate("xyz"):
+        lines.append(f"{box[d, 0]:.17g} {box[d, 1]:.17g} {ax}lo {ax}hi")
+    lines += ["", "Atoms # sphere", ""]
+    for i in range(len(r)):
+        lines.append(f"{i + 1} 1 {2 * r[i]:.17g} {RHO_P:.17g} "
+                     f"{x[i, 0]:.17g} {x[i, 1]:.17g} {x[i, 2]:.17g}")
+    path.write_text("\n".join(lines) + "\n")
+
+
+def prepare(preset: str = "small", outdir: str | Path = ".", seed: int = 1, nprocs: int = 1,
+            steps: Optional[int] = None, g_surface: float = 20.0, soften: float = 25.0,
+            verbose: bool = False) -> dict:
+    """Prepare a triaxial specimen with the two-stage procedure of SPEC section 6.
+
+    1. Radii from dN/dr ~ r^-3 (6-18 mm), placed at random in a spherical cloud at ~30% solid
+       fraction, collapsed under self-gravity with frictionless, cohesionless contacts of
+       restitution 0.1 (``in.prepare``). G is scaled so that the cloud's surface gravity is
+       ``g_surface`` (m/s^2; ~20 gives a collapse in ~0.1 s model time at impact speeds well below
+       1 m/s); only the final geometry matters. For the same reason the collapse uses a
+       softer spring, k_N / ``soften``, with the time step sqrt(soften) times the paper's (the
+       same steps per collision); the static overlaps at the end (self-weight of a few kPa) stay
+       far below 1% of r_min, and the triaxial deck consolidates at the paper's k_N.
+    2. The box of the preset, centred on the cloud's centre of mass, is carved from the interior:
+       particles lying entirely inside it are kept.
+
+    Returns
+    -------
+    dict
+        ``n`` (particles kept), ``packing`` (solid fraction of the carved box), ``anisotropy``
+        (fabric anisotropy of the contacts inside the box, 0 = isotropic; see
+        ``rubble.analysis.contacts``), ``n_contacts``, ``G``, ``specimen`` (the include file for
+        ``in.triaxial``), ``seconds``.
+    """
+    from .. import runtime
+    from ..analysis.contacts import ContactOrientation
+    from ..io import read_dump
+
+    p = _preset(preset)
+    out = Path(outdir).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    t0 = time.time()
+
+    # Dense radius that holds the box plus a surface layer of one largest diameter.
+    box = np.asarray(p.box)
+    r_dense = 0.5 * math.sqrt(float(box @ box)) + 2.0 * p.r_max
+    eta_dense, eta_cloud = 0.60, 0.30
+    mean_vol = 4.0 / 3.0 * math.pi * 4.5 * p.r_min**3   # <r^3> = 4.5 r_min^3 for this law
+    n = int(eta_dense * 4.0 / 3.0 * math.pi * r_dense**3 / mean_vol)
+    radius_cloud = r_dense * (eta_dense / eta_cloud) ** (1.0 / 3.0)
+    x, r = random_cloud(radius_cloud, power_law_radii(n, p.r_min, p.r_max, rng), rng)
+    mass = RHO_P * 4.0 / 3.0 * math.pi * r**3
+    G = g_surface * radius_cloud**2 / mass.sum()
+    lim = 1.3 * radius_cloud
+    write_data(out / f"cloud_{preset}.data", x, r, np.array([[-lim, lim]] * 3))
+    if verbose:
+        print(f"cloud: {len(r)} spheres in R = {radius_cloud:.3f} m, G = {G:.4g} (scaled)")
+
+    tag = f"collapsed_{preset}"
+    runtime.run_deck(DECK_DIR / "in.prepare",
+                     dict(cloud=f"cloud_{preset}.data", G=G, kn=KN_PAPER / soften,
+                          dt=DT_PAPER * math.sqrt(soften), drag=0.05,
+                          steps=steps or p.collapse_steps, out=tag),
+                     nprocs=nprocs, cwd=out, log=f"log.prepare_{preset}", screen=verbose)
+    atoms = read_dump(out / f"{tag}.atoms.dump")[-1]
+    xs = atoms.columns_of("x", "y", "z")
+    rs = np.asarray(atoms["radius"])
+    ids = np.asarray(atoms["id"]).astype(int)
+    com = (xs * rs[:, None] ** 3).sum(0) / (rs**3).sum()
+    lo, hi = com - box / 2, com + box / 2
+    inside = np.all((xs - rs[:, None] >= lo) & (xs + rs[:, None] <= hi), axis=1)
+    # shift so the specimen box starts at the origin corner -box/2
+    xk = xs[inside] - com
+    rk = rs[inside]
+    packing = float((4.0 / 3.0 * math.pi * rk**3).sum() / np.prod(box))
+
+    # fabric of the contacts with both particles in the box
+    contacts = read_dump(out / f"{tag}.contacts.dump")[-1]
+    keep_ids = set(ids[inside].tolist())
+    i1 = np.asarray(contacts["id1"]).astype(int)
+    i2 = np.asarray(contacts["id2"]).astype(int)
+    sel = np.array([a in keep_ids and b in keep_ids for a, b in zip(i1, i2)], bool)
+    normals = contacts.columns_of("nx", "ny", "nz")[sel]
+    aniso = float(ContactOrientation().compute(normals=normals).anisotropy) if sel.any() \
+        else float("nan")
+
+    # simulation box with room for the lateral walls to move out (dilation) and a margin
+    sim = np.column_stack([-0.75 * box, 0.75 * box])
+    sim[2] = [-0.55 * box[2], 0.55 * box[2]]
+    write_data(out / f"specimen_{preset}.data", xk, rk, sim)
+    walls = " ".join(f"{v:.17g}" for d in range(3) for v in (-box[d] / 2, box[d] / 2))
+    inc = out / f"specimen_{preset}.in"
+    inc.write_text(
+        f"# specimen {preset}: {int(inside.sum())} particles carved from a collapsed cloud of "
+        f"{len(rs)} (seed {seed})\n"
+        f"# packing fraction of the carved box {packing:.4f}, fabric anisotropy {aniso:.4f}\n"
+        f"read_data specimen_{preset}.data\n"
+        f"variable wall_box string \"{walls}\"\n")
+    return dict(n=int(inside.sum()), n_cloud=int(len(rs)), packing=packing, anisotropy=aniso,
+                n_contacts=int(sel.sum()), G=G, specimen=str(inc), seconds=time.time() - t0)
+
+
+# --------------------------------------------------------------------------- one test
+
+
+@dataclass
+class TriaxialRun:
+    """Result of one deck run: the iso and shear thermo series and their analysis."""
+
+    iso: Dict[str, np.ndarray]
+    shear: Dict[str, np.ndarray]
+    test: object           # rubble.analysis.triaxial.TriaxialTest
+    seconds: float
+    params: dict
+
+
+THERMO_NAMES = {
+    "Step": "step", "Time": "time", "f_walls[1]": "sigma1", "f_walls[2]": "sigma2",
+    "f_walls[3]": "sigma3", "f_walls[4]": "eps1", "f_walls[5]": "eps2", "f_walls[6]": "eps3",
+    "f_walls[7]": "eps_v", "f_walls[15]": "s_xlo", "f_walls[16]": "s_xhi",
+    "f_walls[17]": "s_ylo", "f_walls[18]": "s_yhi", "f_walls[19]": "s_zlo",
+    "f_walls[20]": "s_zhi", "f_walls[14]": "wall_contacts", "v_cn": "cn",
+    "v_packing": "packing", "f_walls[27]": "done", "KinEng": "ke",
+}
+
+
+def _named(run) -> Dict[str, np.ndarray]:
+    return {THERMO_NAMES.get(k, k): run.data[:, j] for j, k in enumerate(run.keywords)}
+
+
+def run_test(specimen: str | Path, mu_s: float = 0.5, beta: float = 0.5, c: float = 0.0,
+             sigma3: float = 100e3, rate: float = 0.5, strain_max: float = 0.06,
+             nprocs: int = 1, out: Optional[str] = None, thermo_every: int = 100,
+             extra: Optional[dict] = None, window=(0.0, 0.3)) -> TriaxialRun:
+    """Run ``in.triaxial`` on a prepared specimen and analyse it.
+
+    Parameters
+    ----------
+    specimen : path
+        ``specimen_<preset>.in`` written by :func:`prepare`; the run happens in its directory.
+    mu_s, beta, c : float
+        Contact parameters (c in Pa).
+    sigma3 : float
+        Confining stress (Pa).
+    rate : float
+        Axial strain rate (1/s).
+    strain_max : float
+        Axial strain at which the shear stage stops.
+    window : (lo, hi)
+        Fitting window for E and nu (fractions of the deviator rise; see TriaxialTest).
+    """
+    from .. import runtime
+    from ..analysis.triaxial import TriaxialTest
+    from ..io import read_thermo_yaml
+
+    spec = Path(specimen).resolve()
+    if not spec.is_file():
+        raise FileNotFoundError(f"{spec} not found: run `rubble triaxial prepare` first")
+    tag = out or f"triax_mu{mu_s:g}_b{beta:g}_c{c:g}_s{sigma3:g}_r{rate:g}"
+    var = dict(specimen=spec.name, mu_S=mu_s, beta=beta, c=c, sigma_3=sigma3, rate=rate,
+               strain_max=strain_max, thermo_every=thermo_every, out=tag)
+    var.update(extra or {})
+    t0 = time.time()
+    runtime.run_deck(DECK_DIR / "in.triaxial", var, nprocs=nprocs, cwd=spec.parent,
+                     log=f"log.{tag}")
+    seconds = time.time() - t0
+    runs = read_thermo_yaml(spec.parent / f"log.{tag}")
+    if len(runs) < 2:
+        raise RuntimeError(f"log.{tag}: expected iso and shear thermo blocks, got {len(runs)}")
+    iso, shear = _named(runs[0]), _named(runs[-1])
+    t = TriaxialTest(lo=window[0], hi=window[1]).compute(
+        shear["eps1"], shear["sigma1"], shear["sigma3"], shear["eps_v"], cn=shear["cn"],
+        sigma2=shear["sigma2"], time=shear["time"])
+    return TriaxialRun(iso, shear, t, seconds, var)
+
+
+def inertial_number(rate: float, sigma3: float, d: float = 0.024, rho: float = RHO_P) -> float:
+    """I = strain_rate d sqrt(rho / p) (SPEC section 5); d defaults to the mean diameter."""
+    return rate * d * math.sqrt(rho / sigma3)
+
+
+def strength(specimen: str | Path, mu_s: float, beta: float, c: float = 0.0,
+             pressures: Sequence[float] = PRESSURES, **kw):
+    """Three confining pressures -> failure points -> Drucker-Prager fit.
+
+    Returns ``(fit, runs)`` with ``fit`` a :class:`DruckerPragerFit` and ``runs`` the
+    :class:`TriaxialRun` per pressure.
+    """
+    from ..analysis.strength import DruckerPragerFit
+
+    runs = [run_test(specimen, mu_s, beta, c, sigma3=s, **kw) for s in pressures]
+    i1 = [r.test.failure_invariants[0] for r in runs]
+    sj = [r.test.failure_invariants[1] for r in runs]
+    return DruckerPragerFit(0.90).compute(i1, sj), runs
+
+
+def format_row(mu_s, beta, c, fit, runs) -> str:
+    """The table row: parameters, E and nu per pressure, phi and C with 90% intervals."""
+    parts = [f"mu_S={mu_s:g} beta={beta:g} c={c / 1e3:g}kPa"]
+    for r in runs:
+        parts.append(f"[s3={float(r.params['sigma_3']) / 1e3:g}kPa E={r.test.E / 1e6:.1f}MPa "
+                     f"nu={r.test.nu:.3f} q_pk={r.test.peak['q'] / 1e3:.1f}kPa]")
+    lo, hi = fit.phi_ci
+    parts.append(f"phi={fit.phi:.2f}deg [{lo:.2f},{hi:.2f}] C={fit.C / 1e3:.2f}kPa "
+                 f"[{fit.C_ci[0] / 1e3:.2f},{fit.C_ci[1] / 1e3:.2f}] (90% CI)")
+    return " ".join(parts)
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def _cmd_prepare(args) -> int:
+    res = prepare(args.preset, args.outdir, seed=args.seed, nprocs=args.np, steps=args.steps,
+                  verbose=True)
+    print(f"specimen {args.preset}: {res['n']} particles (from a cloud of {res['n_cloud']}), "
+          f"packing fraction {res['packing']:.4f}, fabric anisotropy {res['anisotropy']:.4f} "
+          f"over {res['n_contacts']} contacts, G = {res['G']:.4g} (scaled), "
+          f"{res['seconds']:.0f} s -> {res['specimen']}")
+    return 0
+
+
+def _spec_path(args) -> Path:
+    return Path(args.outdir) / f"specimen_{args.preset}.in"
+
+
+def _cmd_run(args) -> int:
+    from ..analysis import plots
+
+    r = run_test(_spec_path(args), args.mu_s, args.beta, args.c, args.sigma3, args.rate,
+                 args.strain_max, nprocs=args.np)
+    t = r.test
+    s3 = r.shear["sigma3"]
+    print(f"iso: sigma1..3 = {r.iso['sigma1'][-1]:.1f} {r.iso['sigma2'][-1]:.1f} "
+          f"{r.iso['sigma3'][-1]:.1f} Pa, packing {r.iso['packing'][-1]:.4f}, "
+          f"CN {r.iso['cn'][-1]:.2f}")
+    print(f"shear: E = {t.E / 1e6:.2f} MPa, nu = {t.nu:.3f}, peak q = {t.peak['q'] / 1e3:.2f} kPa "
+          f"at eps1 = {100 * t.peak['eps1']:.2f}%, sigma3 within "
+          f"{100 * np.max(np.abs(s3 - args.sigma3)) / args.sigma3:.2f}%, "
+          f"I = {inertial_number(args.rate, args.sigma3):.2e}, {r.seconds:.0f} s")
+    fig = Path(args.outdir) / f"{r.params['out']}.png"
+    plots.triaxial_curves([t], [f"sigma3 = {args.sigma3 / 1e3:g} kPa"], path=str(fig))
+    print(f"figure: {fig}")
+    return 0
+
+
+def _cmd_strength(args) -> int:
+    from ..analysis import plots
+
+    fit, runs = strength(_spec_path(args), args.mu_s, args.beta, args.c,
+                         pressures=args.pressures, rate=args.rate,
+                         strain_max=args.strain_max, nprocs=args.np)
+    print(format_row(args.mu_s, args.beta, args.c, fit, runs))
+    base = Path(args.outdir) / f"strength_mu{args.mu_s:g}_b{args.beta:g}_c{args.c:g}"
+    plots.triaxial_curves([r.test for r in runs],
+                          [f"sigma3 = {p / 1e3:g} kPa" for p in args.pressures],
+                          path=f"{base}_curves.png")
+    plots.dp_plane(fit, path=f"{base}_dp.png",
+                   label=f"mu_S={args.mu_s:g} beta={args.beta:g}")
+    print(f"figures: {base}_curves.png {base}_dp.png")
+    return 0
+
+
+def _common(s, rate=True):
+    s.add_argument("--preset", default="small", choices=sorted(PRESETS))
+    s.add_argument("--outdir", default="triaxial-runs", help="specimen and run directory")
+    s.add_argument("-np", type=int, default=1, help="MPI ranks (default 1)")
+    s.add_argument("--mu-s", type=float, default=0.5)
+    s.add_argument("--beta", type=float, default=0.5)
+    s.add_argument("--c", type=float, default=0.0, help="cohesion (Pa)")
+    if rate:
+        s.add_argument("--rate", type=float, default=0.5,
+                       help="axial strain rate (1/s; 3%%/min = 5e-4; see bench/triaxial_rate.py)")
+        s.add_argument("--strain-max", type=float, default=0.06)
+
+
+def register(subparsers) -> None:
+    """Add ``rubble triaxial prepare|run|strength``."""
+    import argparse
+
+    top = subparsers.add_parser(
+        "triaxial", help="drained triaxial tests (prepare, run, strength)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n"
+               "  rubble triaxial prepare --preset small --outdir runs\n"
+               "  rubble triaxial run --preset small --outdir runs --sigma3 1e5\n"
+               "  rubble triaxial strength --preset small --outdir runs --mu-s 0.5 -np 2\n")
+    sub = top.add_subparsers(dest="triaxial_command", metavar="STEP")
+    top.set_defaults(func=lambda a: (top.print_help(), 1)[1])
+
+    s = sub.add_parser("prepare", help="make a specimen (cloud collapse, carve the box)",
+                       epilog="example: rubble triaxial prepare --preset tiny --outdir runs")
+    s.add_argument("--preset", default="small", choices=sorted(PRESETS))
+    s.add_argument("--outdir", default="triaxial-runs")
+    s.add_argument("--seed", type=int, default=1)
+    s.add_argument("--steps", type=int, default=None, help="collapse steps (preset default)")
+    s.add_argument("-np", type=int, default=1)
+    s.set_defaults(func=_cmd_prepare)
+
+    s = sub.add_parser("run", help="one test at one confining pressure",
+                       epilog="example: rubble triaxial run --preset small --sigma3 1e5")
+    _common(s)
+    s.add_argument("--sigma3", type=float, default=100e3, help="confining stress (Pa)")
+    s.set_defaults(func=_cmd_run)
+
+    s = sub.add_parser("strength", help="three pressures -> E, nu per pressure, phi and C",
+                       epilog="example: rubble triaxial strength --mu-s 1.0 --beta 0.3 -np 2")
+    _common(s)
+    s.add_argument("--pressures", type=float, nargs="+", default=list(PRESSURES),
+                   help="confining stresses (Pa), default 50e3 100e3 200e3")
+    s.set_defaults(func=_cmd_strength)

@@ -32,6 +32,7 @@ from __future__ import annotations
 from typing import Dict, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
+from ._base import Computed
 
 __all__ = [
     "CONTACT_COLUMNS",
@@ -98,7 +99,7 @@ def atom_rows(atom_ids: np.ndarray, ids: np.ndarray) -> np.ndarray:
     return out
 
 
-class CoordinationNumber:
+class CoordinationNumber(Computed):
     """Mechanical coordination number (SPEC section 7).
 
     Parameters
@@ -143,10 +144,6 @@ class CoordinationNumber:
                        mean_all=float(counts.mean()) if counts.size else 0.0)
         return self
 
-    def _get(self, k):
-        if self._r is None:
-            raise RuntimeError("call compute() first")
-        return self._r[k]
 
     @property
     def cn(self) -> float:
@@ -189,7 +186,7 @@ def fabric_anisotropy(F: np.ndarray) -> float:
     return float(np.sqrt(1.5 * np.sum(a * a)))
 
 
-class ContactOrientation:
+class ContactOrientation(Computed):
     """Contact-orientation distributions on the x-y, y-z and z-x planes, and fabric anisotropy.
 
     Parameters
@@ -255,10 +252,6 @@ class ContactOrientation:
                        counts={k: int(v.sum()) for k, v in masks.items()})
         return self
 
-    def _get(self, k):
-        if self._r is None:
-            raise RuntimeError("call compute() first")
-        return self._r[k]
 
     @property
     def bin_edges_deg(self) -> np.ndarray:
@@ -298,7 +291,7 @@ class ContactOrientation:
         return fabric_anisotropy(self.fabric)
 
 
-class ContactStrengthNetwork:
+class ContactStrengthNetwork(Computed):
     """The normal-contact-strength (``S_N``) network, optionally in a slab (cross-section).
 
     Parameters
@@ -353,10 +346,6 @@ class ContactStrengthNetwork:
         self._r = dict(seg=seg, sn=sn, at_limit=at_limit, pairs=np.stack([i[ok], j[ok]], axis=1))
         return self
 
-    def _get(self, k):
-        if self._r is None:
-            raise RuntimeError("call compute() first")
-        return self._r[k]
 
     @property
     def segments(self) -> np.ndarray:

@@ -18,6 +18,7 @@ import math
 from typing import Callable, List, Mapping, Optional, Tuple
 
 import numpy as np
+from ._base import Computed
 
 __all__ = ["creeps", "CriticalPeriod"]
 
@@ -64,7 +65,7 @@ def creeps(time, series: Mapping[str, np.ndarray], rtol: float | Mapping[str, fl
     return False
 
 
-class CriticalPeriod:
+class CriticalPeriod(Computed):
     """Bisection for the critical spin period ``T_c``.
 
     Parameters
@@ -130,10 +131,6 @@ class CriticalPeriod:
         self._r = dict(T_c=hi, bracket=(lo, hi), ladder=ladder)
         return self
 
-    def _get(self, k):
-        if self._r is None:
-            raise RuntimeError("call compute() first")
-        return self._r[k]
 
     @property
     def T_c(self) -> float:

@@ -21,6 +21,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from ..theory import G_NEWTON
+from ._base import Computed
 
 __all__ = ["friends_of_friends", "Fragments"]
 
@@ -63,7 +64,7 @@ def friends_of_friends(positions: np.ndarray, radii: np.ndarray, link: float = 1
     return relabel[raw]
 
 
-class Fragments:
+class Fragments(Computed):
     """Fragments of a disrupted body and their mutual speeds.
 
     Parameters
@@ -130,10 +131,6 @@ class Fragments:
                        dist=dist, vrel=vrel, vesc=vesc, vesc_contact=vesc_contact)
         return self
 
-    def _get(self, k):
-        if self._r is None:
-            raise RuntimeError("call compute() first")
-        return self._r[k]
 
     @property
     def labels(self) -> np.ndarray:

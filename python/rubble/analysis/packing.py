@@ -20,6 +20,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 from scipy.spatial import ConvexHull
+from ._base import Computed
 
 __all__ = ["voronoi_volumes", "depth_below_hull", "interior_mask", "PackingEfficiency"]
 
@@ -126,7 +127,7 @@ def interior_mask(positions: np.ndarray, radii: np.ndarray,
     return depth_below_hull(positions) > d * (1.0 + 1e-9)
 
 
-class PackingEfficiency:
+class PackingEfficiency(Computed):
     """Internal packing efficiency ``eta_B`` of interior particles.
 
     Parameters
@@ -173,10 +174,6 @@ class PackingEfficiency:
                        eta_std=float(eta_i[interior].std()))
         return self
 
-    def _get(self, k):
-        if self._r is None:
-            raise RuntimeError("call compute() first")
-        return self._r[k]
 
     @property
     def eta(self) -> float:

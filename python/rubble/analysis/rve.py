@@ -24,6 +24,7 @@ import numpy as np
 
 from .contacts import _ids, _vec, atom_rows, unique_contacts
 from .strength import stress_invariants, stress_ratio
+from ._base import Computed
 
 __all__ = ["kd_partition", "contact_stress", "RVEStress", "select_failure_rve", "stress_ratio"]
 
@@ -126,7 +127,7 @@ def contact_stress(contacts, atoms, labels: np.ndarray, volumes: np.ndarray,
         return -acc / V[:, None, None]
 
 
-class RVEStress:
+class RVEStress(Computed):
     """RVE partition and stress tensors of one frame.
 
     Parameters
@@ -183,10 +184,6 @@ class RVEStress:
                        volumes=V)
         return self
 
-    def _get(self, k):
-        if self._r is None:
-            raise RuntimeError("call compute() first")
-        return self._r[k]
 
     @property
     def labels(self) -> np.ndarray:

@@ -16,6 +16,7 @@ import numpy as np
 from scipy import stats
 
 from ..theory import dp_slope, friction_angle
+from ._base import Computed
 
 __all__ = [
     "stress_invariants",
@@ -71,7 +72,7 @@ def stress_ratio(i1, sqrt_j2, s: float, C: float = 0.0) -> np.ndarray:
         return np.where(den > 0, sj / np.where(den > 0, den, 1.0), np.inf)
 
 
-class DruckerPragerFit:
+class DruckerPragerFit(Computed):
     """Least-squares Drucker-Prager line ``sqrt(J2) = C + s I1`` with confidence intervals.
 
     Parameters
@@ -89,7 +90,7 @@ class DruckerPragerFit:
         if not 0 < confidence < 1:
             raise ValueError(f"confidence must be in (0, 1), got {confidence}")
         self.confidence = confidence
-        self._res: Optional[dict] = None
+        self._r: Optional[dict] = None
 
     def compute(self, i1, sqrt_j2) -> "DruckerPragerFit":
         """Fit the line through failure points.
@@ -128,14 +129,9 @@ class DruckerPragerFit:
             se_s = se_C = t = math.nan
         s_ci = (s - t * se_s, s + t * se_s)
         C_ci = (C - t * se_C, C + t * se_C)
-        self._res = dict(n=n, dof=dof, s=s, C=C, se_s=se_s, se_C=se_C, t=t, s_ci=s_ci, C_ci=C_ci,
+        self._r = dict(n=n, dof=dof, s=s, C=C, se_s=se_s, se_C=se_C, t=t, s_ci=s_ci, C_ci=C_ci,
                          residuals=resid, i1=x, sqrt_j2=y)
         return self
-
-    def _get(self, key):
-        if self._res is None:
-            raise RuntimeError("call compute() first")
-        return self._res[key]
 
     @property
     def s(self) -> float:

@@ -24,6 +24,7 @@ from typing import Optional
 import numpy as np
 
 from .strength import principal_invariants
+from ._base import Computed
 
 __all__ = ["TriaxialTest"]
 
@@ -33,7 +34,7 @@ def _slope(x: np.ndarray, y: np.ndarray) -> float:
     return float(((x - xm) * (y - y.mean())).sum() / ((x - xm) ** 2).sum())
 
 
-class TriaxialTest:
+class TriaxialTest(Computed):
     """Elastic constants and failure state of one drained triaxial compression test.
 
     Parameters
@@ -128,10 +129,6 @@ class TriaxialTest:
                        time=None if time is None else np.asarray(time, float))
         return self
 
-    def _get(self, k):
-        if self._r is None:
-            raise RuntimeError("call compute() first")
-        return self._r[k]
 
     @property
     def E(self) -> float:

@@ -1,0 +1,423 @@
+"""Rubble-pile bodies for the spin-up study (SPEC section 6), prepared in two stages.
+
+1. A cloud: radii from a power law dN/dr ~ r^-3 between r_min and r_max = 3 r_min, placed at random
+   without overlap in a sphere (random sequential addition, largest first), which collapses under
+   its own gravity (`inputs/spinup/in.prepare`: frictionless, cohesionless, highly inelastic
+   contacts, eps_n = 0.1, no rolling or twisting resistance; real G, since a collapse with scaled G
+   needs a proportionally stiffer spring and gains no steps). Then the collapsed ball is quenched
+   (velocities zeroed a few times) to take out the last rattling.
+2. An oblate ellipsoid (semi-axes a, a, c with c/a ~ 0.9) is carved from the interior of the ball
+   about its centre of mass: a particle is kept when its whole sphere lies inside. The body is
+   then rotated so that its principal axis of maximum inertia is z (and of minimum inertia x).
+
+Particle density follows the target bulk density: rho_p = rho_B / eta_B, with eta_B the radical-
+Voronoi packing efficiency of the interior (:mod:`rubble.analysis.packing`). Everything is
+deterministic for a given seed. The result is a LAMMPS data file plus a ``params.in`` of deck
+variables (eta_B, r_min, a, ...) and a ``report.json`` with eta_B, CN and fabric anisotropy.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Dict, Optional, Tuple
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+__all__ = ["BodyPreset", "PRESETS", "powerlaw_radii", "random_cloud", "write_data", "read_data",
+           "contact_pairs", "principal_rotation", "carve_ellipsoid", "body_report",
+           "contact_stiffness", "collision_time", "prepare", "lattice_ball"]
+
+G_SI = 6.674e-11
+
+
+@dataclass(frozen=True)
+class BodyPreset:
+    """One body resolution.
+
+    Attributes
+    ----------
+    name : str
+    r_min : float
+        Smallest particle radius (m); r_max = 3 r_min.
+    a : float
+        Largest semi-axis of the carved ellipsoid (m); the body is 2 a across.
+    c_over_a : float
+        a_3 / a_1 of the carved ellipsoid (a_2 = a_1).
+    rho_p_prep : float
+        Particle density used during the collapse (kg/m^3; only the geometry is kept).
+    """
+
+    name: str
+    r_min: float
+    a: float = 500.0
+    c_over_a: float = 0.9
+    rho_p_prep: float = 3300.0
+
+    @property
+    def r_max(self) -> float:
+        return 3.0 * self.r_min
+
+
+PRESETS: Dict[str, BodyPreset] = {
+    # SPEC section 6: ~18,000 particles of 10-30 m, ~1 km across, a3/a1 ~ 0.9
+    "paper": BodyPreset("paper", r_min=10.0),
+    # lower resolution (~5,400 particles)
+    "low": BodyPreset("low", r_min=15.0),
+    # the demo body (~800 particles), same size and shape
+    "demo": BodyPreset("demo", r_min=26.0),
+    # tests: a few hundred particles
+    "tiny": BodyPreset("tiny", r_min=40.0),
+}
+
+
+def powerlaw_radii(n: int, r_min: float, r_max: float, index: float = -3.0,
+                   rng: Optional[np.random.Generator] = None) -> np.ndarray:
+    """``n`` radii with dN/dr ~ r^index on [r_min, r_max] (inverse-CDF sampling), descending."""
+    rng = np.random.default_rng(0) if rng is None else rng
+    u = rng.random(n)
+    k = index + 1.0
+    if abs(k) < 1e-12:
+        r = r_min * (r_max / r_min) ** u
+    else:
+        r = (r_min ** k + u * (r_max ** k - r_min ** k)) ** (1.0 / k)
+    return np.sort(r)[::-1]
+
+
+def random_cloud(radii: np.ndarray, packing: float = 0.25,
+                 rng: Optional[np.random.Generator] = None, max_tries: int = 20000
+                 ) -> Tuple[np.ndarray, float]:
+    """Place spheres at random without overlap inside a ball (random sequential addition).
+
+    Parameters
+    ----------
+    radii : ndarray
+        Radii, placed in the given order (largest first places best).
+    packing : float
+        Solid fraction of the cloud; sets the cloud radius.
+
+    Returns
+    -------
+    positions : ndarray, shape (N, 3)
+    R : float
+        Cloud radius (m).
+    """
+    rng = np.random.default_rng(0) if rng is None else rng
+    r = np.asarray(radii, dtype=float)
+    R = (np.sum(r ** 3) / packing) ** (1.0 / 3.0)
+    h = 2.0 * r.max()                    # cell size: any overlapping pair is in adjacent cells
+    cells: Dict[Tuple[int, int, int], list] = {}
+    pos = np.zeros((len(r), 3))
+    for i, ri in enumerate(r):
+        for _ in range(max_tries):
+            p = rng.uniform(-1.0, 1.0, 3) * (R - ri)
+            if p @ p > (R - ri) ** 2:
+                continue
+            c = tuple(np.floor(p / h).astype(int))
+            ok = True
+            for dx in (-1, 0, 1):
+                for dy in (-1, 0, 1):
+                    for dz in (-1, 0, 1):
+                        for j in cells.get((c[0] + dx, c[1] + dy, c[2] + dz), ()):
+                            d = p - pos[j]
+                            if d @ d < (ri + r[j]) ** 2:
+                                ok = False
+                                break
+                        if not ok:
+                            break
+                    if not ok:
+                        break
+                if not ok:
+                    break
+            if ok:
+                pos[i] = p
+                cells.setdefault(c, []).append(i)
+                break
+        else:
+            raise RuntimeError(f"could not place particle {i} of {len(r)} in the cloud "
+                               f"(packing {packing} too high)")
+    return pos, R
+
+
+def write_data(path: os.PathLike | str, x: np.ndarray, radii: np.ndarray, density,
+               pad: Optional[float] = None, title: str = "USER-RUBBLE body") -> None:
+    """Write a LAMMPS data file for ``atom_style sphere`` (one atom type)."""
+    x = np.asarray(x, dtype=float)
+    r = np.asarray(radii, dtype=float)
+    rho = np.broadcast_to(np.asarray(density, dtype=float), r.shape)
+    pad = 2.0 * r.max() if pad is None else pad
+    lo = x.min(axis=0) - pad
+    hi = x.max(axis=0) + pad
+    with open(path, "w") as fh:
+        fh.write(f"{title}\n\n{len(r)} atoms\n1 atom types\n\n")
+        for k, ax in enumerate("xyz"):
+            fh.write(f"{lo[k]:.17g} {hi[k]:.17g} {ax}lo {ax}hi\n")
+        fh.write("\nAtoms # sphere\n\n")
+        for i in range(len(r)):
+            fh.write(f"{i + 1} 1 {2 * r[i]:.17g} {rho[i]:.17g} "
+                     f"{x[i, 0]:.17g} {x[i, 1]:.17g} {x[i, 2]:.17g}\n")
+
+
+def read_data(path: os.PathLike | str) -> dict:
+    """Read ids, diameters, densities and positions from an ``atom_style sphere`` data file."""
+    rows = []
+    with open(path) as fh:
+        lines = fh.read().splitlines()
+    k = next(i for i, s in enumerate(lines) if s.strip().startswith("Atoms"))
+    for s in lines[k + 1:]:
+        s = s.split("#")[0].strip()
+        if not s:
+            if rows:
+                break
+            continue
+        if s[0].isalpha():
+            break
+        rows.append([float(v) for v in s.split()[:7]])
+    a = np.array(rows)
+    order = np.argsort(a[:, 0])
+    a = a[order]
+    return dict(id=a[:, 0].astype(int), radius=a[:, 2] / 2, density=a[:, 3], x=a[:, 4:7])
+
+
+def contact_pairs(x: np.ndarray, r: np.ndarray, tol: float = 0.0) -> np.ndarray:
+    """Pairs (i < j) with |x_i - x_j| < (r_i + r_j)(1 + tol), shape (m, 2)."""
+    tree = cKDTree(x)
+    cand = tree.query_pairs(2.0 * r.max() * (1.0 + tol), output_type="ndarray")
+    if len(cand) == 0:
+        return cand.reshape(0, 2)
+    d = np.linalg.norm(x[cand[:, 0]] - x[cand[:, 1]], axis=1)
+    return cand[d < (r[cand[:, 0]] + r[cand[:, 1]]) * (1.0 + tol)]
+
+
+def principal_rotation(x: np.ndarray, m: np.ndarray, r: Optional[np.ndarray] = None
+                       ) -> Tuple[np.ndarray, np.ndarray]:
+    """Rotation R (rows = new axes) that puts the axis of maximum inertia on z, minimum on x.
+
+    Returns ``(R, com)``; new positions are ``(x - com) @ R.T``.
+    """
+    com = np.average(x, axis=0, weights=m)
+    d = x - com
+    I = np.eye(3) * np.sum(m * np.sum(d * d, axis=1)) - (d * m[:, None]).T @ d
+    if r is not None:
+        I += np.eye(3) * np.sum(0.4 * m * r * r)
+    w, v = np.linalg.eigh(I)                  # ascending: min inertia first
+    R = v.T.copy()
+    if np.linalg.det(R) < 0:
+        R[1] *= -1.0
+    return R, com
+
+
+def carve_ellipsoid(x: np.ndarray, r: np.ndarray, a: float, b: float, c: float,
+                    centre: Optional[np.ndarray] = None) -> np.ndarray:
+    """Mask of spheres lying wholly inside the ellipsoid (semi-axes a, b, c along x, y, z).
+
+    The test is on the centre against the ellipsoid shrunk by the particle radius along each
+    axis, which is exact on the axes and conservative elsewhere.
+    """
+    centre = np.zeros(3) if centre is None else centre
+    d = x - centre
+    q = ((d[:, 0] / (a - r)) ** 2 + (d[:, 1] / (b - r)) ** 2 + (d[:, 2] / (c - r)) ** 2)
+    return q <= 1.0
+
+
+def shape_extents(x: np.ndarray, r: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """a_1 >= a_2 >= a_3: extensions along the principal axes, radii included (SPEC 4)."""
+    R, com = principal_rotation(x, m, r)
+    p = (x - com) @ R.T
+    ext = (p + r[:, None]).max(axis=0) - (p - r[:, None]).min(axis=0)
+    return np.sort(ext)[::-1]
+
+
+def body_report(x: np.ndarray, r: np.ndarray, m: np.ndarray, tol: float = 1e-9,
+                voronoi: bool = True) -> dict:
+    """eta_B (radical Voronoi, interior rule of :mod:`rubble.analysis.packing`), CN, fabric.
+
+    Contacts are geometric overlaps (centre distance below the sum of radii times 1 + tol).
+    """
+    from .analysis.contacts import fabric_anisotropy, fabric_tensor
+
+    pairs = contact_pairs(x, r, tol)
+    counts = np.bincount(pairs.ravel(), minlength=len(r)) if len(pairs) else np.zeros(len(r))
+    keep = counts >= 2
+    cn = float(counts[keep].mean()) if keep.any() else 0.0
+    if len(pairs):
+        nrm = x[pairs[:, 1]] - x[pairs[:, 0]]
+        aniso = fabric_anisotropy(fabric_tensor(nrm))
+    else:
+        aniso = float("nan")
+    ext = shape_extents(x, r, m)
+    out = dict(n=int(len(r)), cn=cn, n_contacts=int(len(pairs)), n_rattlers=int((~keep).sum()),
+               fabric_anisotropy=aniso, a1=float(ext[0]), a2=float(ext[1]), a3=float(ext[2]),
+               alpha1=float(ext[2] / ext[0]), alpha2=float(ext[1] / ext[0]),
+               r_min=float(r.min()), r_max=float(r.max()))
+    if voronoi:
+        from .analysis.packing import PackingEfficiency
+
+        pe = PackingEfficiency().compute(x, r)
+        out.update(eta_B=pe.eta, eta_B_std=pe.eta_std, n_interior=pe.n_interior)
+    return out
+
+
+def contact_stiffness(rho_b: float, a: float, r_min: float, overlap: float = 0.01,
+                      safety: float = 2.0) -> float:
+    """k_N for overlaps below ``overlap`` r_min in a self-gravitating body (SPEC section 2).
+
+    F_max ~ rho_B g a (2 r_min)^2 with g = (4/3) pi G rho_B a at the surface (an upper bound on
+    the central pressure times a contact area); ``safety`` covers force chains and the
+    centrifugal-free start.
+    """
+    g = 4.0 / 3.0 * math.pi * G_SI * rho_b * a
+    fmax = rho_b * g * a * (2.0 * r_min) ** 2
+    return safety * fmax / (overlap * r_min)
+
+
+def collision_time(kn: float, r_min: float, rho_p: float, eps_n: float = 0.55) -> float:
+    """tau of the lightest pair: pi sqrt(m*/k_N (1 + ln^2 eps / pi^2)) (SPEC section 2)."""
+    m = 4.0 / 3.0 * math.pi * r_min ** 3 * rho_p
+    ms = 0.5 * m
+    le = math.log(eps_n)
+    return math.pi * math.sqrt(ms / kn * (1.0 + le * le / math.pi ** 2))
+
+
+def lattice_ball(radius: float, r: float, overlap: float = 0.0, c_over_a: float = 1.0
+                 ) -> np.ndarray:
+    """Centres of an fcc lattice of spheres of radius ``r`` inside an ellipsoid (a, a, c).
+
+    Neighbours overlap by ``overlap`` (m); used for stiff test bodies.
+    """
+    d = 2.0 * r - overlap                       # nearest-neighbour distance
+    L = d * math.sqrt(2.0)                      # cubic cell
+    n = int(math.ceil(radius / L)) + 1
+    base = np.array([[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]])
+    g = np.arange(-n, n + 1)
+    cells = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
+    pts = (cells[:, None, :] + base[None, :, :]).reshape(-1, 3) * L
+    c = radius * c_over_a
+    q = (pts[:, 0] ** 2 + pts[:, 1] ** 2) / (radius - r) ** 2 + pts[:, 2] ** 2 / (c - r) ** 2
+    return pts[q <= 1.0 + 1e-12]
+
+
+# --------------------------------------------------------------------------------- the procedure
+
+def _deck(name: str) -> Path:
+    from .runtime import repo_root
+
+    return repo_root() / "inputs" / "spinup" / name
+
+
+def prepare(preset: str | BodyPreset = "demo", outdir: os.PathLike | str = "bodies",
+            seed: int = 1, nprocs: int = 1, packing: float = 0.25, log=print,
+            keep_files: bool = False) -> dict:
+    """Run both stages for a preset and write ``body.data``, ``params.in``, ``report.json``.
+
+    Parameters
+    ----------
+    preset : str or BodyPreset
+        One of :data:`PRESETS` or a custom preset.
+    outdir : path
+        Directory for the body (created); files go to ``outdir/<name>/``.
+    seed : int
+        Seed of the radii and positions: the same seed gives the same body.
+    nprocs : int
+        MPI ranks for the collapse.
+    packing : float
+        Solid fraction of the initial cloud.
+
+    Returns
+    -------
+    dict
+        The report (also in ``report.json``).
+    """
+    from .io import read_dump
+    from .runtime import run_deck
+
+    p = PRESETS[preset] if isinstance(preset, str) else preset
+    out = Path(outdir) / p.name
+    out.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+
+    # stage 1: cloud big enough that the ellipsoid fits inside the collapsed ball with a margin
+    eta_guess = 0.58
+    R_ball = p.a + 2.0 * p.r_max
+    mean_r3 = _powerlaw_moment(p.r_min, p.r_max, 3)
+    n_cloud = int(math.ceil(eta_guess * R_ball ** 3 / mean_r3))
+    radii = powerlaw_radii(n_cloud, p.r_min, p.r_max, rng=rng)
+    log(f"[prepare {p.name}] stage 1: {n_cloud} particles, radii {p.r_min:g}-{p.r_max:g} m, "
+        f"random cloud at solid fraction {packing}")
+    x, R_cloud = random_cloud(radii, packing, rng)
+    write_data(out / "cloud.data", x, radii, p.rho_p_prep, pad=2 * p.r_max,
+               title=f"USER-RUBBLE cloud, preset {p.name}, seed {seed}")
+    # contact model of the collapse: k_N for ~1% overlap at rest; impacts overlap more, briefly
+    kn = contact_stiffness(p.rho_p_prep * eta_guess, R_ball, p.r_min)
+    tau = collision_time(kn, p.r_min, p.rho_p_prep, eps_n=0.1)
+    dt = tau / 30.0
+    rho_cloud = p.rho_p_prep * packing
+    t_ff = math.sqrt(3.0 * math.pi / (32.0 * G_SI * rho_cloud))
+    nsteps = int(math.ceil(2.5 * t_ff / dt))
+    nquench = int(math.ceil(0.3 * t_ff / dt))
+    log(f"[prepare {p.name}] collapse: free-fall time {t_ff:.0f} s, k_N {kn:.3g} N/m, "
+        f"dt {dt:.3g} s, {nsteps} + 3 x {nquench} steps on {nprocs} rank(s)")
+    run_deck(_deck("in.prepare"), dict(cloud=str((out / "cloud.data").resolve()), kn=kn, dt=dt,
+                                       nsteps=nsteps, nquench=nquench, skin=0.5 * p.r_min,
+                                       out=str((out / "collapsed.dump").resolve())),
+             nprocs=nprocs, cwd=out, log="log.prepare")
+    fr = read_dump(out / "collapsed.dump")[-1]
+    xc = fr.columns_of("x", "y", "z")
+    rc = np.asarray(fr["radius"])
+    mc = np.asarray(fr["mass"])
+
+    # stage 2: carve the ellipsoid about the ball's centre of mass and align principal axes
+    com = np.average(xc, axis=0, weights=mc)
+    keep = carve_ellipsoid(xc, rc, p.a, p.a, p.a * p.c_over_a, com)
+    xb, rb, mb = xc[keep], rc[keep], mc[keep]
+    Rot, cb = principal_rotation(xb, mb, rb)
+    xb = (xb - cb) @ Rot.T
+    rep = body_report(xb, rb, mb)
+    rep.update(preset=p.name, seed=seed, n_cloud=n_cloud, semi_axis_a=p.a,
+               c_over_a=p.c_over_a, kn_collapse=kn, dt_collapse=dt)
+    log(f"[prepare {p.name}] stage 2: {rep['n']} particles carved, eta_B {rep['eta_B']:.3f} "
+        f"({rep['n_interior']} interior), CN {rep['cn']:.2f}, fabric anisotropy "
+        f"{rep['fabric_anisotropy']:.3f}, alpha1 {rep['alpha1']:.3f}")
+    # density is set by the spin-up deck from the bulk density; store the geometry at rho_p = 1
+    write_data(out / "body.data", xb, rb, 1.0, pad=2 * p.r_max,
+               title=f"USER-RUBBLE body, preset {p.name}, seed {seed} (density set by the deck)")
+    with open(out / "params.in", "w") as fh:
+        fh.write(f"# body parameters written by rubble.bodies.prepare (preset {p.name}, seed "
+                 f"{seed})\n")
+        fh.write(f"variable eta_B index {rep['eta_B']:.6f}\n")
+        fh.write(f"variable r_min index {rb.min():.9g}\n")
+        fh.write(f"variable r_max index {rb.max():.9g}\n")
+        fh.write(f"variable a_body index {p.a:.9g}\n")
+        fh.write(f"variable n_body index {rep['n']}\n")
+    with open(out / "report.json", "w") as fh:
+        json.dump(rep, fh, indent=2)
+    if not keep_files:
+        for f in ("cloud.data",):
+            (out / f).unlink(missing_ok=True)
+    return rep
+
+
+def _powerlaw_moment(r_min: float, r_max: float, k: int, index: float = -3.0) -> float:
+    """<r^k> of dN/dr ~ r^index on [r_min, r_max]."""
+    def integral(e):
+        e1 = e + 1.0
+        return (math.log(r_max / r_min) if abs(e1) < 1e-12
+                else (r_max ** e1 - r_min ** e1) / e1)
+    return integral(index + k) / integral(index)
+
+
+def load_report(outdir: os.PathLike | str, preset: str) -> Optional[dict]:
+    """The report of a prepared body, or None when it has not been prepared."""
+    f = Path(outdir) / preset / "report.json"
+    if not f.is_file() or not (Path(outdir) / preset / "body.data").is_file():
+        return None
+    return json.loads(f.read_text())
+
+
+def preset_dict(name: str) -> dict:
+    p = PRESETS[name]
+    return dict(asdict(p), r_max=p.r_max)

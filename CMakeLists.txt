@@ -128,6 +128,29 @@ target_link_libraries(rubbleplugin PRIVATE ${RUBBLE_LAMMPS_TARGETS})
 target_compile_definitions(rubbleplugin PRIVATE RUBBLE_BUILT_LAMMPS_NUM=${RUBBLE_BUILT_NUM}
                                                 RUBBLE_PACKAGE_VERSION="${PROJECT_VERSION}")
 target_compile_options(rubbleplugin PRIVATE -Wall -Wextra)
+# Instruction set. The plugin is compiled on the machine that runs it, so by default it uses AVX2
+# and FMA when this CPU and compiler have them (-march=x86-64-v3): the contact kernel then needs
+# about a third fewer instructions. RUBBLE_ARCH=none builds for any x86-64 (e.g. when login and
+# compute nodes differ), native for this exact CPU, or any other -march value.
+set(RUBBLE_ARCH "auto" CACHE STRING "auto, none, native, or a -march value")
+if(RUBBLE_ARCH STREQUAL "auto")
+  include(CheckCXXSourceRuns)
+  set(CMAKE_REQUIRED_FLAGS "-march=x86-64-v3")
+  check_cxx_source_runs("int main(){__builtin_cpu_init(); return !(__builtin_cpu_supports(\"avx2\") && __builtin_cpu_supports(\"fma\"));}" RUBBLE_HAVE_X86_64_V3)
+  unset(CMAKE_REQUIRED_FLAGS)
+  if(RUBBLE_HAVE_X86_64_V3)
+    set(_rubble_march "x86-64-v3")
+  endif()
+elseif(NOT RUBBLE_ARCH STREQUAL "none")
+  set(_rubble_march "${RUBBLE_ARCH}")
+endif()
+if(_rubble_march)
+  target_compile_options(rubbleplugin PRIVATE -march=${_rubble_march})
+  message(STATUS "USER-RUBBLE: compiling for -march=${_rubble_march} (RUBBLE_ARCH=${RUBBLE_ARCH})")
+else()
+  message(STATUS "USER-RUBBLE: compiling for generic x86-64 (RUBBLE_ARCH=${RUBBLE_ARCH})")
+endif()
+
 # Only lammpsplugin_init is called from outside; hiding the rest lets the compiler inline the
 # contact kernels instead of calling them through the PLT.
 set_target_properties(rubbleplugin PROPERTIES CXX_VISIBILITY_PRESET hidden

@@ -152,12 +152,49 @@ run {steps}
             "contacts_per_atom": 2 * contacts / atoms}
 
 
+PAIR_CLASS = {"rubble": "PairRubble", "rubble-lean": "PairRubble", "granular": "PairGranular",
+              "gran/hooke/history": "PairGranHookeHistory"}
+
+
+def instructions(kind, data, steps, workdir):
+    """Instructions executed inside the pair's compute() (callees included) under callgrind:
+    a count that does not depend on what else the machine is doing."""
+    import shutil
+
+    if not shutil.which("valgrind"):
+        return float("nan")
+    mass = RHO * 4 / 3 * math.pi * RMIN**3
+    dt = math.pi * math.sqrt(mass / 2 / KN) / 50
+    deck = common() + f"""
+read_data {data}
+{pair_block(kind, dt)}
+neighbor {0.3 * RMIN} bin
+timestep {dt}
+fix 1 all nve/sphere
+run {steps}
+"""
+    name = kind.replace("/", "_")
+    p = workdir / f"in.cg.{name}"
+    p.write_text(deck)
+    out = workdir / f"cg.{name}.out"
+    cmd = ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}",
+           f"--toggle-collect=LAMMPS_NS::{PAIR_CLASS[kind]}::compute*"]
+    cmd += runtime.lmp_command(1) + ["-in", str(p), "-log", "none"]
+    subprocess.run(cmd, cwd=workdir, env=runtime.lmp_environment(), capture_output=True)
+    for line in out.read_text().splitlines():
+        if line.startswith("summary:") or line.startswith("totals:"):
+            return float(line.split()[1])
+    return float("nan")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="5,000 particles, 1,000 steps")
     ap.add_argument("-n", type=int, default=None, help="particles (default 20000, quick 5000)")
     ap.add_argument("--steps", type=int, default=None)
     ap.add_argument("--workdir", default=None, help="keep the packing here (default: temp dir)")
+    ap.add_argument("--instructions", action="store_true",
+                    help="also count instructions per atom-step under callgrind (load-independent)")
     a = ap.parse_args(argv)
     n = a.n or (5000 if a.quick else 20000)
     steps = a.steps or (1000 if a.quick else 2000)
@@ -191,6 +228,14 @@ def main(argv=None):
     print("history per contact: 2 copies x (4 + 8 x 8) bytes = 136 bytes "
           "(plus per-atom capacity slack, grown by 1.5x when an atom needs more)")
     print("(pair ns/atom-step for 2 ranks is rank-seconds: pair time x ranks)")
+    if a.instructions:
+        nsteps = 50
+        print(f"\ninstructions per atom-step in the pair compute (callgrind, {nsteps} steps):")
+        counts = {k: instructions(k, data, nsteps, work) for k in
+                  ("rubble", "rubble-lean", "granular", "gran/hooke/history")}
+        for k, c in counts.items():
+            per = c / (n * (nsteps + 1))
+            print(f"  {k:<22}{per:>10.0f}   ratio to granular {c / counts['granular']:.2f}")
 
 
 if __name__ == "__main__":

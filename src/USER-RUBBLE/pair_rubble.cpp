@@ -600,9 +600,12 @@ void PairRubble::compute(int eflag, int vflag)
   }
 
   if (reuse) store->restore_forces(nlocal, f, torque);
-  store->save_forces(nlocal, f, torque, x, step);
-  // a restart file written at the end of this step must hold the current history
-  if (output->restart_flag && output->next_restart == step) store_from_working();
+  // The forces are kept for the setup of a following run: needed after the last step of this
+  // run and on steps that write a restart file (whose history must then be current, too).
+  const bool restart_now = output->restart_flag && output->next_restart == step;
+  if (restart_now || step == update->laststep || setup)
+    store->save_forces(nlocal, f, torque, x, step);
+  if (restart_now) store_from_working();
   if (record) records_at = step;
 
   if (setup || step % check_every == 0) check_run_state(maxratio, kn_needed, nonfinite);

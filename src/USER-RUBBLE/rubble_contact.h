@@ -108,7 +108,7 @@ struct Geometry {
 };
 
 inline void contact_geometry(const double *xa, const double *xb, double ra, double rb, double ma,
-                             double mb, Geometry &g)
+                             double mb, Geometry &__restrict g)
 {
   const double dx[3] = {xb[0] - xa[0], xb[1] - xa[1], xb[2] - xa[2]};
   g.d = len3(dx);
@@ -323,10 +323,17 @@ struct Result {
 #define RUBBLE_HOT_INLINE inline
 #endif
 
-RUBBLE_HOT_INLINE void evaluate_contact(const Params &p, const Geometry &g, const double *va,
-                             const double *vb, const double *wa, const double *wb, double dt,
-                             bool advance, double *hist, Result &r, bool want_energy = true)
+RUBBLE_HOT_INLINE void evaluate_contact(const Params &p, const Geometry &g, const double *va_in,
+                             const double *vb_in, const double *wa_in, const double *wb_in,
+                             double dt, bool advance, double *__restrict hist,
+                             Result &__restrict r, bool want_energy = true)
 {
+  // Local copies: the outputs below are doubles too, and without them the compiler would have
+  // to assume every store may change the inputs and reload them.
+  const double va[3] = {va_in[0], va_in[1], va_in[2]};
+  const double vb[3] = {vb_in[0], vb_in[1], vb_in[2]};
+  const double wa[3] = {wa_in[0], wa_in[1], wa_in[2]};
+  const double wb[3] = {wb_in[0], wb_in[1], wb_in[2]};
   const double *n = g.n;
   double u[3];
   contact_velocity(g, va, vb, wa, wb, u);

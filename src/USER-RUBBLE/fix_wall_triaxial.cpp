@@ -27,7 +27,7 @@ using namespace FixConst;
 
 namespace {
 // Version tag of the restart record.
-constexpr double RESTART_VERSION = 1.0;
+constexpr double RESTART_VERSION = 2.0;
 // Automatic speed cap: a wall moves at most this fraction of the smallest radius per step, so
 // that a wall arriving at the cap speed loads its first contacts gently (overlap growth per step
 // well below the 1% production limit).
@@ -508,7 +508,8 @@ double FixWallTriaxial::compute_vector(int n)
 }
 
 /* ----------------------------------------------------------------------
-   restart: walls, reference lengths, stage and targets (the deck's fix command is overridden)
+   restart: walls, reference lengths, stage, targets and servo settings (they override the
+   arguments of the fix command that picks the record up)
 ------------------------------------------------------------------------- */
 
 void FixWallTriaxial::write_restart(FILE *fp)
@@ -525,6 +526,10 @@ void FixWallTriaxial::write_restart(FILE *fp)
   list.push_back((double) stage);
   list.push_back((double) done);
   list.push_back((double) hold_count);
+  list.push_back(gain);
+  list.push_back(vmax_user);
+  list.push_back(iso_tol);
+  list.push_back((double) iso_hold);
   const int size = static_cast<int>(list.size() * sizeof(double));
   fwrite(&size, sizeof(int), 1, fp);
   fwrite(list.data(), sizeof(double), list.size(), fp);
@@ -546,4 +551,8 @@ void FixWallTriaxial::restart(char *buf)
   stage = (int) list[k++];
   done = (int) list[k++];
   hold_count = (int) list[k++];
+  gain = list[k++];
+  vmax_user = list[k++];
+  iso_tol = list[k++];
+  iso_hold = (int) list[k++];
 }

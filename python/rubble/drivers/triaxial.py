@@ -227,6 +227,8 @@ class TriaxialRun:
 
     iso: Dict[str, np.ndarray]
     shear: Dict[str, np.ndarray]
+    iso_final: Dict[str, float]     # state printed after each stage ended (step, done, ...)
+    shear_final: Dict[str, float]
     test: object           # rubble.analysis.triaxial.TriaxialTest
     seconds: float
     params: dict
@@ -238,7 +240,7 @@ THERMO_NAMES = {
     "f_walls[7]": "eps_v", "f_walls[15]": "s_xlo", "f_walls[16]": "s_xhi",
     "f_walls[17]": "s_ylo", "f_walls[18]": "s_yhi", "f_walls[19]": "s_zlo",
     "f_walls[20]": "s_zhi", "f_walls[14]": "wall_contacts", "v_cn": "cn",
-    "v_packing": "packing", "f_walls[27]": "done", "KinEng": "ke",
+    "v_packing": "packing", "f_walls[28]": "done", "KinEng": "ke",
 }
 
 
@@ -289,7 +291,12 @@ def run_test(specimen: str | Path, mu_s: float = 0.5, beta: float = 0.5, c: floa
     t = TriaxialTest(lo=window[0], hi=window[1]).compute(
         shear["eps1"], shear["sigma1"], shear["sigma3"], shear["eps_v"], cn=shear["cn"],
         sigma2=shear["sigma2"], time=shear["time"])
-    return TriaxialRun(iso, shear, t, seconds, var)
+    final = {}
+    for line in (spec.parent / f"log.{tag}").read_text().splitlines():
+        w = line.split()
+        if len(w) > 2 and w[0] == "TRIAXIAL" and w[1] in ("iso", "shear"):
+            final[w[1]] = {w[k]: float(w[k + 1]) for k in range(2, len(w) - 1, 2)}
+    return TriaxialRun(iso, shear, final.get("iso", {}), final.get("shear", {}), t, seconds, var)
 
 
 def inertial_number(rate: float, sigma3: float, d: float = 0.024, rho: float = RHO_P) -> float:

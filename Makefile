@@ -37,7 +37,7 @@ $(PLUGIN): $(BUILD)/build.ninja $(SOURCES)
 plugin: $(PLUGIN)
 
 demo: $(PLUGIN)
-	$(VENV)/bin/rubble demo
+	$(VENV)/bin/rubble demo -np $(JOBS)
 
 test: $(PLUGIN)
 	$(PY) -m pytest -q tests

@@ -15,7 +15,8 @@ from conftest import REPO, lammps_error, run_lammps
 from rubble import runtime
 from rubble.io import concat_thermo, iter_dump, read_dump, read_thermo_yaml
 
-STYLES = {("pair", "rubble"), ("fix", "gravity/tree"), ("compute", "rubble/contacts")}
+STYLES = {("pair", "rubble"), ("compute", "rubble/contacts"), ("fix", "gravity/tree"),
+          ("fix", "spinup"), ("fix", "wall/triaxial")}
 
 
 def loaded_styles(output: str):

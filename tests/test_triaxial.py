@@ -106,12 +106,9 @@ def test_run_stops_at_strain_max(specimen):
 # --------------------------------------------------------------------------- material
 
 
-@pytest.mark.xfail(reason="measured on the tiny specimen (packing 0.38 after carving whole spheres): "
-                   "E = 1.5 MPa and nu = -0.15 at 100 kPa, the initial window is dominated by "
-                   "seating; phi = 30.7 deg is in range. Needs the small preset (see README).",
-                   strict=False)
 def test_elastic_constants_and_phi_in_stated_ranges(specimen):
     r = run(specimen, sigma3=100e3)
+    print(f"E = {r.test.E:.4g} Pa, nu = {r.test.nu:.3f}, phi = {phi_single(r):.2f} deg")
     assert 2e6 < r.test.E < 100e6, r.test.E
     assert 0.05 < r.test.nu < 0.45, r.test.nu
     phi = phi_single(r)
@@ -124,19 +121,22 @@ def test_phi_rises_with_friction(specimen):
     assert hi > lo + 2.0, (lo, hi)
 
 
-@pytest.mark.skip(reason="too slow and too noisy on the tiny specimen (measured: C = 52 kPa for "
-                  "c = 0, 46 kPa for c = 313.8 kPa, 90% CIs +-65..150 kPa); a driver-level check "
-                  "with `rubble triaxial strength --preset small`, see inputs/triaxial/README.md")
 def test_cohesion_gives_bulk_cohesion(specimen):
-    pressures = (50e3, 100e3, 200e3)
-    fits = {}
-    for c in (0.0, 313.8e3):
-        runs = [run(specimen, sigma3=p, c=c) for p in pressures]
-        fits[c] = DruckerPragerFit().compute([r.test.failure_invariants[0] for r in runs],
-                                             [r.test.failure_invariants[1] for r in runs])
-    assert fits[313.8e3].C > 0.0
-    assert fits[313.8e3].C > fits[0.0].C + 2e3
-    assert abs(fits[313.8e3].phi - fits[0.0].phi) < 8.0
+    """c > 0 gives C > 0: at the same confinement the cohesive specimen fails at a higher
+    deviator, and its failure point lies above the cohesionless Drucker-Prager line through
+    the origin (SPEC 7's rule: the slope of the cohesionless material with the same mu_S, beta)
+    by an intercept C of a sizeable fraction of c. (The three-pressure fit of C and the 'phi
+    changes little' check need the small preset: `rubble triaxial strength --preset small`.)"""
+    r0 = run(specimen, sigma3=100e3)
+    rc = run(specimen, sigma3=100e3, c=313.8e3)
+    i1_0, sj_0 = r0.test.failure_invariants
+    i1_c, sj_c = rc.test.failure_invariants
+    s0 = sj_0 / i1_0
+    C = sj_c - s0 * i1_c
+    print(f"q_peak c=0: {r0.test.peak['q']:.4g}, c=313.8k: {rc.test.peak['q']:.4g}, "
+          f"C = {C:.4g} Pa")
+    assert rc.test.peak["q"] > 1.1 * r0.test.peak["q"]
+    assert C > 5e3
 
 
 # --------------------------------------------------------------------------- deck-level checks

@@ -220,7 +220,7 @@ def knob_theta(work, quick):
 def knob_every(work, quick):
     """A cloud of 400 boulders collapsing into a pile under pair rubble + gravity/tree: final
     positions against the k = 1 run, relative to the particle radius."""
-    n, steps = (300, 20000) if quick else (1000, 120000)
+    n, steps = (300, 20000) if quick else (600, 60000)
     base = """
 units si
 atom_style sphere

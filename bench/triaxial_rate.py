@@ -32,6 +32,7 @@ def main() -> int:
     ap.add_argument("--strain-max", type=float, default=None)
     ap.add_argument("-np", type=int, default=2)
     ap.add_argument("--outdir", default=None)
+    ap.add_argument("--json", default=None, help="also write the rows (error_vs_runtime format)")
     a = ap.parse_args()
     preset = a.preset or ("tiny" if a.quick else "small")
     rates = a.rates or ([2.0, 0.5, 0.1] if a.quick else [2.0, 1.0, 0.5, 0.2, 0.1, 0.05])
@@ -50,11 +51,16 @@ def main() -> int:
                        thermo_every=100)
         i1, sj = r.test.failure_invariants
         nsteps = r.shear_final.get("step", 0.0)
-        n = len(r.shear["step"]) and None
         rows.append(dict(rate=rate, I=T.inertial_number(rate, a.sigma3), q=r.test.peak["q"],
                          phi=float(friction_angle(sj / i1)), sec=r.seconds, steps=nsteps))
-        del n
     ref = rows[-1]
+    if a.json:
+        import json
+
+        Path(a.json).write_text(json.dumps([
+            dict(knob="strain_rate", setting=f"{w['rate']:g}/s", x=w["rate"], inertial=w["I"],
+                 phi_err_deg=abs(w["phi"] - ref["phi"]),
+                 peak_err=abs(w["q"] - ref["q"]) / ref["q"], wall_s=w["sec"]) for w in rows]))
     print(f"\n{'rate 1/s':>9} {'I':>9} {'q_peak kPa':>11} {'phi deg':>8} {'dphi':>6} {'run s':>7}")
     for w in rows:
         print(f"{w['rate']:9.3g} {w['I']:9.2e} {w['q'] / 1e3:11.2f} {w['phi']:8.2f} "

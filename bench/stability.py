@@ -121,7 +121,7 @@ def cloud_deck(c: Case, steps: int, n_cells: int) -> str:
 units si
 atom_style sphere
 atom_modify map array
-boundary f f f
+boundary m m m
 newton off
 comm_modify vel yes
 lattice custom {a} a1 1 0 0 a2 0 1 0 a3 0 0 1 &

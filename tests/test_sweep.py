@@ -102,3 +102,25 @@ def test_bad_grid_is_a_user_error(tmp_path):
     bad.write_text(json.dumps({"cases": []}))
     r = rubble_cli(["sweep", "run", "--grid", str(bad), "--outdir", str(tmp_path / "x")], tmp_path)
     assert r.returncode == 1 and r.stderr.startswith("Error: ") and "kind" in r.stderr
+
+
+def test_real_triaxial_sweep_of_tiny_cases(tmp_path):
+    """Three tiny triaxial cases (one parameter set, three pressures) through the real deck:
+    tables with E and nu per pressure, the Drucker-Prager row and the figure."""
+    g = {"kind": "triaxial",
+         "grid": {"mu_s": [0.5], "beta": [0.5], "c": [0.0], "sigma3": [50e3, 100e3, 200e3]}}
+    (tmp_path / "g.json").write_text(json.dumps(g))
+    out = tmp_path / "tri"
+    r = rubble_cli(["sweep", "run", "--grid", str(tmp_path / "g.json"), "--preset", "test",
+                    "--outdir", str(out), "-np", "2", "--quiet"], tmp_path)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    rows = list(csv.DictReader(open(out / "triaxial_table.csv")))
+    assert len(rows) == 1
+    row = rows[0]
+    for p in ("50", "100", "200"):
+        assert 1e6 < float(row[f"E@{p}kPa"]) < 1e9
+    assert 15 < float(row["phi"]) < 45
+    assert float(row["phi_lo"]) < float(row["phi"]) < float(row["phi_hi"])
+    assert (out / "triaxial_phi.png").exists() and (out / "triaxial_table.md").exists()
+    # the specimen was prepared once and shared by the three cases
+    assert len(list((out / "specimens").glob("specimen_*.in"))) == 1

@@ -30,6 +30,7 @@ import itertools
 import json
 import math
 import os
+import re
 import shlex
 import sys
 import tempfile
@@ -99,12 +100,16 @@ def load_grid(path: os.PathLike | str) -> dict:
 
 
 def case_id(params: dict) -> str:
-    """A stable, readable directory name for a case: keys sorted, values in %g."""
+    """A stable, readable directory name for a case: keys sorted, values in %g.
+
+    Only letters, digits, '.', '_', '+' and '-': the name ends up in LAMMPS variables and paths,
+    where '=' or spaces would break an ``if`` test.
+    """
     parts = []
     for k in sorted(params):
         v = params[k]
-        parts.append(f"{k}={v:g}" if isinstance(v, (int, float)) else f"{k}={v}")
-    return "_".join(parts).replace("/", "-")
+        parts.append(f"{k}{v:g}" if isinstance(v, (int, float)) else f"{k}-{v}")
+    return re.sub(r"[^A-Za-z0-9._+-]", "-", "_".join(parts))
 
 
 # ----------------------------------------------------------------------------- running cases

@@ -124,3 +124,28 @@ def test_real_triaxial_sweep_of_tiny_cases(tmp_path):
     assert (out / "triaxial_phi.png").exists() and (out / "triaxial_table.md").exists()
     # the specimen was prepared once and shared by the three cases
     assert len(list((out / "specimens").glob("specimen_*.in"))) == 1
+
+
+def test_real_spinup_sweep_case_finds_critical_period(tmp_path):
+    """One tiny spin-up case through the real decks: the path disrupts, the holds restarted from
+    it bracket T_c (creeping below, stable above) to the preset's tolerance, and the failure
+    point of the last stable hold comes from the RVE stresses."""
+    g = {"kind": "spinup",
+         "grid": {"mu_s": [0.5], "beta": [0.5], "c": [0.0], "rho_bulk": [2400.0]}}
+    (tmp_path / "g.json").write_text(json.dumps(g))
+    out = tmp_path / "spin"
+    r = rubble_cli(["sweep", "run", "--grid", str(tmp_path / "g.json"), "--preset", "test",
+                    "--outdir", str(out), "-np", "2", "--quiet"], tmp_path)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    res = json.loads(next(out.glob("cases/*/result.json")).read_text())["result"]
+    ladder = res["ladder"]
+    creep = [T for T, c in ladder if c]
+    stable = [T for T, c in ladder if not c]
+    assert creep and stable
+    # the accelerated path disrupts below T_c; T_c is the shortest stable period tried and lies
+    # above every creeping one, within the bisection tolerance (300 s for the test preset)
+    assert res["T_disruption_h"] * 3600 <= max(creep) < res["T_c_s"] == min(stable)
+    assert res["T_c_s"] - max(creep) <= 300.0
+    assert res["T_c_s"] < 4 * 3600
+    assert res["I1"] > 0 and res["sqrtJ2"] > 0
+    assert "T_c@2.4" in (out / "spinup_table.md").read_text()

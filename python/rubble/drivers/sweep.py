@@ -266,9 +266,11 @@ def _group(results: Iterable[dict], inner: str) -> Dict[tuple, List[dict]]:
 def _fit(points: List[dict]):
     from ..analysis.strength import DruckerPragerFit
 
-    i1 = [p["result"]["I1"] for p in points]
-    sj = [p["result"]["sqrtJ2"] for p in points]
-    if len(points) < 3:
+    pts = [p for p in points if np.isfinite(p["result"].get("I1", np.nan))
+           and np.isfinite(p["result"].get("sqrtJ2", np.nan))]
+    i1 = [p["result"]["I1"] for p in pts]
+    sj = [p["result"]["sqrtJ2"] for p in pts]
+    if len(pts) < 3:
         return None
     return DruckerPragerFit(0.90).compute(i1, sj)
 
@@ -417,6 +419,47 @@ def _write_figures(outdir: Path, agg: dict) -> None:
         fig.savefig(outdir / f"{agg['kind']}_cohesion.png", dpi=130)
 
 
+# ----------------------------------------------------------------------------- theory
+
+def theory_figure(spin_dir: Path, tri_dir: Path, path: Path, a: float = 500.0,
+                  c_over_a: float = 0.9) -> Path:
+    """Measured critical spins against Holsapple's Drucker-Prager spin limit (SPEC 8).
+
+    Each cohesionless spin-up parameter set gives one point per bulk density: the normalised
+    spin Omega_hat = w_c / sqrt(4 pi G rho / 3) at T_c, at the friction angle phi measured for
+    the same (mu_S, beta) in the triaxial sweep (with its 90% interval). The curves are the
+    upper spin limits of an oblate ellipsoid of the bodies' shape for several bulk cohesions.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from .. import theory
+
+    tri = {(r["mu_s"], r["beta"]): r for r in collect(tri_dir, write=False)["rows"]
+           if r.get("c", 0) == 0 and r.get("phi") is not None}
+    meta = json.loads((spin_dir / "sweep.json").read_text())
+    measured = []
+    for c in meta["cases"]:
+        rp = result_path(spin_dir, c)
+        if c.get("c", 0) != 0 or not rp.exists():
+            continue
+        t = tri.get((c["mu_s"], c["beta"]))
+        if t is None:
+            continue
+        res = json.loads(rp.read_text())["result"]
+        w = 2 * math.pi / res["T_c_s"]
+        measured.append(dict(phi=t["phi"], phi_err=(t["phi"] - t["phi_lo"], t["phi_hi"] - t["phi"]),
+                             omega_hat=float(theory.omega_hat(w, c["rho_bulk"]))))
+    if measured:
+        measured[0]["label"] = f"measured T_c, c = 0 ({meta['preset']} preset)"
+    fig = theory.plot_spin_limit_curves(a, a, c_over_a * a, 2400.0, measured=measured)
+    ax = fig.axes[0]
+    ax.legend(fontsize=7, loc="upper right")
+    path = Path(path)
+    fig.savefig(path, dpi=130)
+    return path
+
+
 # ----------------------------------------------------------------------------- command line
 
 EXAMPLES = """examples:
@@ -467,6 +510,12 @@ def _cmd_collect(args) -> int:
     return 0
 
 
+def _cmd_theory(args) -> int:
+    p = theory_figure(Path(args.spinup), Path(args.triaxial), Path(args.out))
+    print(f"wrote {p}")
+    return 0
+
+
 def register(sub) -> None:
     p = sub.add_parser("sweep", help="parameter sweeps (local or SLURM) and their tables",
                        epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -497,6 +546,12 @@ def register(sub) -> None:
     q.add_argument("--index", type=int, required=True)
     q.add_argument("-np", type=int, default=1)
     q.set_defaults(func=_cmd_case)
+
+    q = s.add_parser("theory", help="measured critical spins against the continuum spin limit")
+    q.add_argument("--spinup", required=True, help="a spin-up sweep directory")
+    q.add_argument("--triaxial", required=True, help="a triaxial sweep directory (for phi)")
+    q.add_argument("--out", default="spin_vs_theory.png")
+    q.set_defaults(func=_cmd_theory)
 
     q = s.add_parser("collect", help="aggregate finished cases into tables and figures")
     q.add_argument("--outdir", required=True)
@@ -578,7 +633,12 @@ def spinup_case(params: dict, preset: str, workdir: Path, nprocs: int) -> dict:
         return holds[T]
 
     th = S.read_path(Path(workdir) / "path")
-    T_stable = float(th["T"][0])
+    # the stable end of the bracket: the longest period with a restart file on the path (holds
+    # restart from the path and can only shorten the period from there)
+    steps = np.asarray(th["Step"], dtype=int)
+    periods = [float(th["T"][np.nonzero(steps == st)[0][0]])
+               for st in S.restart_steps(Path(workdir) / "path") if (steps == st).any()]
+    T_stable = max(periods) if periods else float(th["T"][0])
     cp = CriticalPeriod(tol=tol, check_bracket=False).compute(creeps, T_d, T_stable)
     out = dict(T_c=cp.T_c / 3600.0, T_c_s=cp.T_c, T_disruption_h=T_d / 3600.0,
                ladder=[list(x) for x in cp.ladder], body=body_preset)
@@ -607,6 +667,12 @@ def failure_point(rundir: Path) -> dict:
     vol[body] = voronoi_volumes(x[body], r[body])
     rv = RVEStress().compute(contacts, atoms, vol, members=body)
     i1, sj = stress_invariants(rv.stress)
-    k = select_failure_rve(i1, sj)
-    return dict(I1=float(i1[k]), sqrtJ2=float(sj[k]), rve_I1=[float(v) for v in i1],
-                rve_sqrtJ2=[float(v) for v in sj])
+    out = dict(rve_I1=[float(v) for v in i1], rve_sqrtJ2=[float(v) for v in sj])
+    try:
+        k = select_failure_rve(i1, sj)
+        out.update(I1=float(i1[k]), sqrtJ2=float(sj[k]))
+    except ValueError:
+        # no RVE in net compression (a cohesive body held in tension): the cohesive rule,
+        # applied in collect() with the cohesionless slope, still picks one
+        out.update(I1=float("nan"), sqrtJ2=float("nan"))
+    return out

@@ -328,7 +328,8 @@ def external(script, work, quick):
 
 KNOBS = dict(dt=knob_dt, theta=knob_theta, every=knob_every, skin=knob_skin)
 ERROR_KEY = dict(dt="energy_residual", theta="rms_force_err", every="rms_position_err_radii",
-                 skin="lost_contacts")
+                 skin="lost_contacts", strain_rate="phi_err_deg", spin_rate="T_err",
+                 resolution="T_err", dt_Tc="T_c_err", theta_Tc="T_c_err", every_Tc="T_c_err")
 
 
 def write_outputs(rows, out: Path, quick: bool, elapsed: float):

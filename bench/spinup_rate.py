@@ -95,36 +95,26 @@ def main(argv=None) -> int:
     ref = res[presets[-1]][0]["T_disruption_s"]
     for p in presets:
         s, th, w = res[p]
-        n = json.loads((bodies / p / "report.json").read_text())["n"] if (bodies / p / "report.json").exists() else 0
+        rep = bodies / p / "report.json"
+        n = json.loads(rep.read_text())["n"] if rep.exists() else 0
         rows.append(dict(knob="resolution", setting=f"{p} ({n} particles)", x=n,
                          T_disruption_h=s["T_disruption_s"] / 3600,
                          T_err=abs(s["T_disruption_s"] - ref) / ref, wall_s=w))
 
+    # T_c against dt, theta and the gravity refresh interval: (knob, deck variable, settings,
+    # label, index of the reference setting)
     tol, hold = 150.0, 2000.0
-    fracs = [15, 30, 60]
-    tc = {f: critical(work, f"dt_{f}", "tiny", bodies, a.np, tol, hold, rate=0.3, dt_frac=f)
-          for f in fracs}
-    for f in fracs:
-        T, nh, w = tc[f]
-        rows.append(dict(knob="dt_Tc", setting=f"tau/{f}", x=f, T_c_h=T / 3600,
-                         T_c_err=abs(T - tc[max(fracs)][0]) / tc[max(fracs)][0], holds=nh,
-                         wall_s=w))
-    thetas = [0.3, 0.5, 0.9]
-    tt = {t: critical(work, f"theta_{t}", "tiny", bodies, a.np, tol, hold, rate=0.3, theta=t)
-          for t in thetas}
-    for t in thetas:
-        T, nh, w = tt[t]
-        rows.append(dict(knob="theta_Tc", setting=f"theta={t}", x=t, T_c_h=T / 3600,
-                         T_c_err=abs(T - tt[min(thetas)][0]) / tt[min(thetas)][0], holds=nh,
-                         wall_s=w))
-
-    ks = [1, 5]
-    tk = {k: critical(work, f"every_{k}", "tiny", bodies, a.np, tol, hold, rate=0.3, grav_every=k)
-          for k in ks}
-    for k in ks:
-        T, nh, w = tk[k]
-        rows.append(dict(knob="every_Tc", setting=f"k={k}", x=k, T_c_h=T / 3600,
-                         T_c_err=abs(T - tk[1][0]) / tk[1][0], holds=nh, wall_s=w))
+    sweeps = [("dt_Tc", "dt_frac", [15, 30, 60], "tau/{}", -1),
+              ("theta_Tc", "theta", [0.3, 0.5, 0.9], "theta={}", 0),
+              ("every_Tc", "grav_every", [1, 5], "k={}", 0)]
+    for knob, var, values, label, iref in sweeps:
+        tc = {x: critical(work, f"{var}_{x}", "tiny", bodies, a.np, tol, hold, rate=0.3,
+                          **{var: x}) for x in values}
+        ref = tc[values[iref]][0]
+        for x in values:
+            T, nh, w = tc[x]
+            rows.append(dict(knob=knob, setting=label.format(x), x=x, T_c_h=T / 3600,
+                             T_c_err=abs(T - ref) / ref, holds=nh, wall_s=w))
 
     for r in rows:
         print(", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"

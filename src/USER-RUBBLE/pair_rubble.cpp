@@ -442,17 +442,10 @@ void PairRubble::compute(int eflag, int vflag)
   ev_init(eflag, vflag);
 
   double **x = atom->x;
-  double **v = atom->v;
   double **f = atom->f;
-  double **omega = atom->omega;
   double **torque = atom->torque;
-  const double *radius = atom->radius;
-  const double *rmass = atom->rmass;
-  const int *type = atom->type;
-  const tagint *tag = atom->tag;
   const int nlocal = atom->nlocal;
   const bigint step = update->ntimestep;
-  const double dt = update->dt;
   FixRubbleHistory *store = fix_history;
 
   // During the setup of a run the springs are not advanced (the step they belong to is over).
@@ -476,6 +469,57 @@ void PairRubble::compute(int eflag, int vflag)
   int nonfinite = 0;
 
   if (neighbor->lastcall != list_built || !lhist) working_from_store();
+
+  if (evflag) {
+    if (record) contact_loop<1, 1>(advance, apply, maxratio, kn_needed, nonfinite);
+    else contact_loop<1, 0>(advance, apply, maxratio, kn_needed, nonfinite);
+  } else {
+    if (record) contact_loop<0, 1>(advance, apply, maxratio, kn_needed, nonfinite);
+    else contact_loop<0, 0>(advance, apply, maxratio, kn_needed, nonfinite);
+  }
+
+  if (reuse) store->restore_forces(nlocal, f, torque);
+  // The forces are kept for the setup of a following run: needed after the last step of this
+  // run and on steps that write a restart file (whose history must then be current, too).
+  const bool restart_now = output->restart_flag && output->next_restart == step;
+  if (restart_now || step == update->laststep || setup)
+    store->save_forces(nlocal, f, torque, x, step);
+  if (restart_now) store_from_working();
+  if (record) records_at = step;
+
+  if (setup || step % check_every == 0) check_run_state(maxratio, kn_needed, nonfinite);
+}
+
+/* ---------------------------------------------------------------------- */
+
+double PairRubble::erased_energy()
+{
+  double all = 0.0;
+  MPI_Allreduce(&erased_local, &all, 1, MPI_DOUBLE, MPI_SUM, world);
+  return all;
+}
+
+/* ----------------------------------------------------------------------
+   the contact loop, compiled once for each combination of energy/virial tally and contact
+   recording, so that steps without output carry neither branch nor the recorded quantities
+------------------------------------------------------------------------- */
+
+template <int EVFLAG, int RECORD>
+void PairRubble::contact_loop(bool advance, bool apply, double &maxratio, double &kn_needed,
+                              int &nonfinite)
+{
+  double **x = atom->x;
+  double **v = atom->v;
+  double **f = atom->f;
+  double **omega = atom->omega;
+  double **torque = atom->torque;
+  const double *radius = atom->radius;
+  const double *rmass = atom->rmass;
+  const int *type = atom->type;
+  const tagint *tag = atom->tag;
+  const int nlocal = atom->nlocal;
+  const double dt = update->dt;
+  const bool eflag_any = eflag_either != 0;
 
   const int inum = list->inum;
   const int *ilist = list->ilist;
@@ -528,7 +572,7 @@ void PairRubble::compute(int eflag, int vflag)
       contact_geometry(x[a], x[b], radius[a], radius[b], rmass[a], rmass[b], g);
 
       Result r;
-      evaluate_contact(p, g, v[a], v[b], omega[a], omega[b], dt, advance, h, r, eflag_either);
+      evaluate_contact(p, g, v[a], v[b], omega[a], omega[b], dt, advance, h, r, eflag_any);
 
       // force on i: +F if i is a, -F otherwise
       const double sgn = i_first ? 1.0 : -1.0;
@@ -559,9 +603,9 @@ void PairRubble::compute(int eflag, int vflag)
       }
       if (!std::isfinite(fx + fy + fz + r.ta[0] + r.ta[1] + r.ta[2])) nonfinite = 1;
 
-      if (evflag) ev_tally_xyz(i, j, nlocal, 0, r.energy, 0.0, fx, fy, fz, delx, dely, delz);
+      if (EVFLAG) ev_tally_xyz(i, j, nlocal, 0, r.energy, 0.0, fx, fy, fz, delx, dely, delz);
 
-      if (record && (j < nlocal || tag[i] < tag[j])) {
+      if (RECORD && (j < nlocal || tag[i] < tag[j])) {
         const double cp[3] = {x[a][0] + g.la * g.n[0], x[a][1] + g.la * g.n[1],
                               x[a][2] + g.la * g.n[2]};
         const double rec[NSTORE] = {(double) tag[a],
@@ -599,25 +643,6 @@ void PairRubble::compute(int eflag, int vflag)
     }
   }
 
-  if (reuse) store->restore_forces(nlocal, f, torque);
-  // The forces are kept for the setup of a following run: needed after the last step of this
-  // run and on steps that write a restart file (whose history must then be current, too).
-  const bool restart_now = output->restart_flag && output->next_restart == step;
-  if (restart_now || step == update->laststep || setup)
-    store->save_forces(nlocal, f, torque, x, step);
-  if (restart_now) store_from_working();
-  if (record) records_at = step;
-
-  if (setup || step % check_every == 0) check_run_state(maxratio, kn_needed, nonfinite);
-}
-
-/* ---------------------------------------------------------------------- */
-
-double PairRubble::erased_energy()
-{
-  double all = 0.0;
-  MPI_Allreduce(&erased_local, &all, 1, MPI_DOUBLE, MPI_SUM, world);
-  return all;
 }
 
 /* ----------------------------------------------------------------------

@@ -95,6 +95,9 @@ class PairRubble : public Pair {
   void allocate();
   void set_params(int, int, const RubbleContact::Params &);
   void check_run_state(double maxratio, double kn_at_max, int nonfinite);
+  template <int EVFLAG, int RECORD>
+  void contact_loop(bool advance, bool apply, double &maxratio, double &kn_needed,
+                    int &nonfinite);
 };
 
 }    // namespace LAMMPS_NS

@@ -15,7 +15,6 @@
 
 #include "atom.h"
 #include "error.h"
-#include "fix_rubble_history.h"
 #include "force.h"
 #include "memory.h"
 #include "pair_rubble.h"

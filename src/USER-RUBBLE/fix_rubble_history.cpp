@@ -125,10 +125,9 @@ void FixRubbleHistory::grow_partners(int newmax)
 
 /* ---------------------------------------------------------------------- */
 
-double *FixRubbleHistory::find_or_add(int i, tagint t, bool &fresh)
+double *FixRubbleHistory::find_or_add(int i, tagint t)
 {
   double *h = find(i, t);
-  fresh = (h == nullptr);
   if (h) return h;
   if (npartner[i] == maxpartner) grow_partners(maxpartner + maxpartner / 2 + 4);
   const int k = npartner[i]++;
@@ -136,44 +135,6 @@ double *FixRubbleHistory::find_or_add(int i, tagint t, bool &fresh)
   h = hist + ((bigint) i * maxpartner + k) * nhist;
   for (int s = 0; s < nhist; ++s) h[s] = 0.0;
   return h;
-}
-
-/* ---------------------------------------------------------------------- */
-
-void FixRubbleHistory::remove(int i, tagint t)
-{
-  const int n = npartner[i];
-  tagint *p = partner + (bigint) i * maxpartner;
-  for (int k = 0; k < n; ++k) {
-    if (p[k] != t) continue;
-    const int last = n - 1;
-    if (k != last) {
-      p[k] = p[last];
-      memcpy(hist + ((bigint) i * maxpartner + k) * nhist,
-             hist + ((bigint) i * maxpartner + last) * nhist, nhist * sizeof(double));
-    }
-    npartner[i] = last;
-    return;
-  }
-}
-
-/* ---------------------------------------------------------------------- */
-
-bool FixRubbleHistory::take(int i, tagint t, double *out)
-{
-  const double *h = find(i, t);
-  if (!h) return false;
-  for (int s = 0; s < nhist; ++s) out[s] = h[s];
-  remove(i, t);
-  return true;
-}
-
-/* ---------------------------------------------------------------------- */
-
-void FixRubbleHistory::clear_all()
-{
-  for (int i = 0; i < nmax; ++i) npartner[i] = 0;
-  saved_step = -1;
 }
 
 /* ---------------------------------------------------------------------- */

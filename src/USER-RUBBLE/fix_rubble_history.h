@@ -53,32 +53,11 @@ class FixRubbleHistory : public Fix {
       if (p[k] == t) return hist + ((bigint) i * maxpartner + k) * nhist;
     return nullptr;
   }
-  // Slot of partner `t` in atom i's list (appended, zeroed, if absent).
-  int slot_or_add(int i, tagint t)
-  {
-    const int n = npartner[i];
-    const tagint *p = partner + (bigint) i * maxpartner;
-    for (int k = 0; k < n; ++k)
-      if (p[k] == t) return k;
-    bool fresh;
-    find_or_add(i, t, fresh);
-    return n;
-  }
-  // Is slot k of atom i still partner t? (slots move when contacts end)
-  bool slot_is(int i, int k, tagint t) const
-  {
-    return k >= 0 && k < npartner[i] && partner[(bigint) i * maxpartner + k] == t;
-  }
-  double *slot_hist(int i, int k) { return hist + ((bigint) i * maxpartner + k) * nhist; }
-  // Find or create (zeroed) the entry; `fresh` tells whether it was created.
-  double *find_or_add(int i, tagint t, bool &fresh);
-  void remove(int i, tagint t);
-  // Remove the entry and copy its history to `out` (NHIST values); false if there was none.
-  bool take(int i, tagint t, double *out);
+  // Find or create (zeroed) the entry of atom i for partner t.
+  double *find_or_add(int i, tagint t);
   void save_forces(int nlocal, double **f, double **torque, double **x, bigint step);
   bool saved_forces_match(int nlocal, double **x, bigint step) const;
   void restore_forces(int nlocal, double **f, double **torque) const;
-  void clear_all();
 
   int *npartner;        // contacts per atom
   tagint *partner;      // [atom * maxpartner + k]: partner global id

@@ -126,7 +126,6 @@ void PairRubble::store_from_working()
   const int *ilist = list->ilist;
   const int *numneigh = list->numneigh;
   int **firstneigh = list->firstneigh;
-  bool fresh;
   for (int ii = 0; ii < inum; ++ii) {
     const int i = ilist[ii];
     const int *jlist = firstneigh[i];
@@ -137,10 +136,10 @@ void PairRubble::store_from_working()
       if (!ltouch[e]) continue;
       const int j = jlist[jj] & NEIGHMASK;
       const double *h = lhist + (bigint) e * NHIST;
-      double *hi = store->find_or_add(i, tag[j], fresh);
+      double *hi = store->find_or_add(i, tag[j]);
       for (int s = 0; s < NHIST; ++s) hi[s] = h[s];
       if (j < nlocal) {
-        double *hj = store->find_or_add(j, tag[i], fresh);
+        double *hj = store->find_or_add(j, tag[i]);
         for (int s = 0; s < NHIST; ++s) hj[s] = h[s];
       }
     }

@@ -44,7 +44,6 @@ class PairRubble : public Pair {
   void request_records(class Compute *c) { contacts_computes.push_back(c); }
   const std::vector<double> &contact_records() const { return records; }
   bigint records_step() const { return records_at; }
-  class FixRubbleHistory *history() const { return fix_history; }
 
   // Elastic energy left in the sliding, rolling and twisting springs of contacts that ended
   // (the model erases history at separation), summed over all processors since the pair began.
@@ -52,9 +51,6 @@ class PairRubble : public Pair {
 
   // Coefficients of a type pair (after init_one has mixed them), for fixes reusing the laws.
   const RubbleContact::Params &type_params(int i, int j) const { return params[i][j]; }
-
-  // Smallest collision time over type pairs (lightest atoms of each type), for checks and docs.
-  double min_collision_time() const { return tau_min; }
 
  protected:
   RubbleContact::Params **params;

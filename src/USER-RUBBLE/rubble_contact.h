@@ -54,8 +54,7 @@ enum HistorySlot {
   H_SLIDE = 0,    // tangential (sliding) spring delta_S, 3 components, in the contact plane
   H_ROLL = 3,     // rolling spring delta_R (angle vector), 3 components, in the contact plane
   H_TWIST = 6,    // twisting spring delta_T as the signed angle about n
-  H_FLAGS = 7,    // caps active at the last update: bit 0 sliding, 1 rolling, 2 twisting
-  NHIST = 8
+  NHIST = 7
 };
 enum CapFlag { CAP_SLIDE = 1, CAP_ROLL = 2, CAP_TWIST = 4 };
 
@@ -407,20 +406,18 @@ RUBBLE_HOT_INLINE void evaluate_contact(const Params &p, const Geometry &g, cons
     if (want_energy)
       e += 0.5 * kr * dot3(sroll, sroll) + 0.5 * kt * hist[H_TWIST] * hist[H_TWIST];
 
-    if (p.cohesive) {
-      r.area = 4.0 * br2;
-      const double fc = p.coh * r.area;    // towards b: +n on a
-      r.f[0] += fc * n[0];
-      r.f[1] += fc * n[1];
-      r.f[2] += fc * n[2];
-      e -= fc * g.delta;
-    } else {
-      r.area = 4.0 * br2;
-    }
+    r.area = cohesion_area(p.beta, g.R);
   }
-  r.fn_total = r.fn - p.coh * r.area * (p.cohesive ? 1.0 : 0.0);
+  r.fn_total = r.fn;
+  if (p.cohesive) {
+    const double fc = p.coh * r.area;    // towards b: +n on a
+    r.f[0] += fc * n[0];
+    r.f[1] += fc * n[1];
+    r.f[2] += fc * n[2];
+    r.fn_total -= fc;
+    e -= fc * g.delta;
+  }
   r.energy = e;
-  if (advance) hist[H_FLAGS] = static_cast<double>(r.flags);
 }
 
 }    // namespace RubbleContact

@@ -26,7 +26,6 @@ Knobs measured here:
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import math
 import subprocess
@@ -51,13 +50,11 @@ def lmp(deck: str, work: Path, name: str, nprocs: int = 1):
     d.mkdir(parents=True, exist_ok=True)
     (d / "in.run").write_text(textwrap.dedent(deck))
     t0 = time.time()
-    p = subprocess.run(runtime.lmp_command(nprocs) + ["-in", "in.run", "-log", "log.lammps",
-                                                      "-nocite"],
-                       cwd=d, env=runtime.lmp_environment(), capture_output=True, text=True)
-    wall = time.time() - t0
-    if p.returncode != 0:
-        raise RuntimeError(f"{name}: {p.stdout[-2000:]}{p.stderr[-1000:]}")
-    return d, wall
+    try:
+        runtime.run_deck(d / "in.run", nprocs=nprocs, cwd=d)
+    except runtime.LammpsError as e:
+        raise RuntimeError(f"{name}: {e.output[-3000:]}") from e
+    return d, time.time() - t0
 
 
 def tau_of(mstar, kn, eps):

@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import math
 import re
-import subprocess
 import sys
 import tempfile
 import time
@@ -169,16 +168,16 @@ def run_case(c: Case, steps: int, quick: bool, work: Path):
     d.mkdir(parents=True, exist_ok=True)
     (d / "in.case").write_text(deck(c, steps, quick))
     t0 = time.time()
-    proc = subprocess.run(runtime.lmp_command(1) + ["-in", "in.case", "-log", "log.lammps",
-                                                    "-nocite"],
-                          cwd=d, env=runtime.lmp_environment(), capture_output=True, text=True,
-                          timeout=1800)
+    try:
+        out = runtime.run_deck(d / "in.case", cwd=d, timeout=1800).output
+        failed = False
+    except runtime.LammpsError as e:
+        out, failed = e.output, True
     wall = time.time() - t0
-    out = proc.stdout + proc.stderr
     err = next((ln.strip() for ln in out.splitlines() if "ERROR" in ln), "")
     warn = next((ln.strip() for ln in out.splitlines() if "WARNING" in ln and "rubble" in ln), "")
     outcome, detail = None, ""
-    if proc.returncode != 0:
+    if failed:
         outcome = "stop"
         detail = err or "crashed without an ERROR line"
         named = any(w in err for w in c.fix_words)

@@ -6,12 +6,10 @@ or independent reference.
 
 from __future__ import annotations
 
-import os
-import subprocess
 import textwrap
+from types import SimpleNamespace
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from rubble import runtime
@@ -36,15 +34,12 @@ def run_lammps(script: str, tmp_path: Path, nprocs: int = 1, variables=None, che
     """
     deck = tmp_path / name
     deck.write_text(textwrap.dedent(script))
-    cmd = runtime.lmp_command(nprocs) + ["-in", str(deck), "-log", "log.lammps", "-nocite"]
-    for k, v in (variables or {}).items():
-        cmd += ["-var", str(k), str(v)]
-    proc = subprocess.run(cmd, cwd=tmp_path, env=runtime.lmp_environment(), text=True,
-                          capture_output=True, timeout=timeout)
-    proc.output = proc.stdout + proc.stderr
-    if check and proc.returncode != 0:
-        raise AssertionError(f"LAMMPS failed:\n{proc.output[-4000:]}")
-    return proc
+    try:
+        return runtime.run_deck(deck, variables, nprocs=nprocs, cwd=tmp_path, timeout=timeout)
+    except runtime.LammpsError as e:
+        if check:
+            raise AssertionError(f"LAMMPS failed:\n{e.output[-4000:]}") from None
+        return SimpleNamespace(returncode=1, output=e.output)
 
 
 def lammps_error(proc) -> str:

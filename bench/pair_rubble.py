@@ -99,7 +99,7 @@ write_data {data}
     return data
 
 
-def pair_block(kind: str, dt: float) -> str:
+def pair_block(kind: str) -> str:
     if kind == "rubble":
         return ("pair_style rubble dt_warn 0 overlap_stop 0.3 overlap_warn 0.3\n"
                 f"pair_coeff * * kn {KN} mu_s 0.5 beta 0.5 c 50")
@@ -125,16 +125,23 @@ def timing(out: str):
     return t, tp, steps, atoms
 
 
-def bench(kind, data, steps, workdir, nprocs=1):
-    mass = RHO * 4 / 3 * math.pi * RMIN**3
-    tau = math.pi * math.sqrt(mass / 2 / KN)
-    dt = tau / 50
-    deck = common() + f"""
+# tau/50 of the lightest pair
+DT = math.pi * math.sqrt(RHO * 4 / 3 * math.pi * RMIN**3 / 2 / KN) / 50
+
+
+def scene(kind, data):
+    """The benchmark scene with one pair style: same packing, neighbour settings and step."""
+    return common() + f"""
 read_data {data}
-{pair_block(kind, dt)}
+{pair_block(kind)}
 neighbor {0.3 * RMIN} bin
-timestep {dt}
+timestep {DT}
 fix 1 all nve/sphere
+"""
+
+
+def bench(kind, data, steps, workdir, nprocs=1):
+    deck = scene(kind, data) + f"""
 compute n all contact/atom
 compute nc all reduce sum c_n
 thermo_style custom step c_nc
@@ -143,9 +150,7 @@ run 200
 run {steps}
 """
     out = run(deck, workdir, nprocs=nprocs, name=f"in.{kind.replace('/', '_')}")
-    runs = out.split("Loop time")
-    t, tp, st, atoms = timing("Loop time" + runs[-1].split("\n", 1)[0] + "\n" +
-                              out[out.rfind("Loop time"):])
+    t, tp, st, atoms = timing(out[out.rfind("Loop time"):])    # the timed (second) run
     m = re.findall(r"^\s+\d+\s+([\d.eE+-]+)\s*$", out, re.M)
     contacts = float(m[-1]) / 2 if m else float("nan")
     return {"kind": kind, "nprocs": nprocs, "loop": t, "pair": tp, "steps": st, "atoms": atoms,
@@ -163,16 +168,7 @@ def instructions(kind, data, steps, workdir):
 
     if not shutil.which("valgrind"):
         return float("nan")
-    mass = RHO * 4 / 3 * math.pi * RMIN**3
-    dt = math.pi * math.sqrt(mass / 2 / KN) / 50
-    deck = common() + f"""
-read_data {data}
-{pair_block(kind, dt)}
-neighbor {0.3 * RMIN} bin
-timestep {dt}
-fix 1 all nve/sphere
-run {steps}
-"""
+    deck = scene(kind, data) + f"run {steps}\n"
     name = kind.replace("/", "_")
     p = workdir / f"in.cg.{name}"
     p.write_text(deck)

@@ -144,7 +144,6 @@ class CoordinationNumber(Computed):
                        mean_all=float(counts.mean()) if counts.size else 0.0)
         return self
 
-
     @property
     def cn(self) -> float:
         """Mean contacts per particle over particles with ``>= min_contacts`` contacts."""
@@ -252,7 +251,6 @@ class ContactOrientation(Computed):
                        counts={k: int(v.sum()) for k, v in masks.items()})
         return self
 
-
     @property
     def bin_edges_deg(self) -> np.ndarray:
         """Bin edges, degrees, from 0 to 360."""
@@ -345,7 +343,6 @@ class ContactStrengthNetwork(Computed):
             at_limit = sn <= -(1.0 - self.limit_tol) * self.cohesion
         self._r = dict(seg=seg, sn=sn, at_limit=at_limit, pairs=np.stack([i[ok], j[ok]], axis=1))
         return self
-
 
     @property
     def segments(self) -> np.ndarray:

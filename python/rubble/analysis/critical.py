@@ -131,7 +131,6 @@ class CriticalPeriod(Computed):
         self._r = dict(T_c=hi, bracket=(lo, hi), ladder=ladder)
         return self
 
-
     @property
     def T_c(self) -> float:
         """Shortest period seen stable (upper end of the final bracket)."""

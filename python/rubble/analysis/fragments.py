@@ -131,7 +131,6 @@ class Fragments(Computed):
                        dist=dist, vrel=vrel, vesc=vesc, vesc_contact=vesc_contact)
         return self
 
-
     @property
     def labels(self) -> np.ndarray:
         """Fragment per particle; 0 = most massive."""

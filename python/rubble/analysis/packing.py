@@ -174,7 +174,6 @@ class PackingEfficiency(Computed):
                        eta_std=float(eta_i[interior].std()))
         return self
 
-
     @property
     def eta(self) -> float:
         """Mean ``(4/3 pi r^3)/V`` over interior particles."""

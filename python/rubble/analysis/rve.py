@@ -184,7 +184,6 @@ class RVEStress(Computed):
                        volumes=V)
         return self
 
-
     @property
     def labels(self) -> np.ndarray:
         """RVE label per atom row (-1 = in none)."""

@@ -129,7 +129,6 @@ class TriaxialTest(Computed):
                        time=None if time is None else np.asarray(time, float))
         return self
 
-
     @property
     def E(self) -> float:
         """Young's modulus (Pa): slope of ``sigma1`` against ``eps1`` over the window."""

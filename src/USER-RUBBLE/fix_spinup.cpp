@@ -98,13 +98,17 @@ FixSpinup::FixSpinup(LAMMPS *lmp, int narg, char **arg) :
     if (iarg + n >= narg)
       error->all(FLERR, "fix spinup: keyword {} needs {} value(s)", arg[iarg], n);
   };
+  // the value after the keyword, which must be > 0; `rule` completes "fix spinup: <rule>, got v"
+  auto positive = [&](const char *rule) {
+    need(1);
+    const double v = utils::numeric(FLERR, arg[iarg + 1], false, lmp);
+    if (!(v > 0.0)) error->all(FLERR, "fix spinup: {}, got {}", rule, arg[iarg + 1]);
+    return v;
+  };
   while (iarg < narg) {
     const std::string kw = arg[iarg];
     if (kw == "start") {
-      need(1);
-      t_start = utils::numeric(FLERR, arg[iarg + 1], false, lmp);
-      if (!(t_start > 0.0))
-        error->all(FLERR, "fix spinup: start period must be > 0 (s), got {}", arg[iarg + 1]);
+      t_start = positive("start period must be > 0 (s)");
       iarg += 2;
     } else if (kw == "settle") {
       need(1);
@@ -113,24 +117,13 @@ FixSpinup::FixSpinup(LAMMPS *lmp, int narg, char **arg) :
         error->all(FLERR, "fix spinup: settle time must be >= 0 (s), got {}", arg[iarg + 1]);
       iarg += 2;
     } else if (kw == "rate") {
-      need(1);
-      rate = utils::numeric(FLERR, arg[iarg + 1], false, lmp);
-      if (!(rate > 0.0))
-        error->all(FLERR,
-                   "fix spinup: rate must be > 0 (period decrease in s per s of time), got {}",
-                   arg[iarg + 1]);
+      rate = positive("rate must be > 0 (period decrease in s per s of time)");
       iarg += 2;
     } else if (kw == "hold") {
-      need(1);
-      t_hold = utils::numeric(FLERR, arg[iarg + 1], false, lmp);
-      if (!(t_hold > 0.0))
-        error->all(FLERR, "fix spinup: hold period must be > 0 (s), got {}", arg[iarg + 1]);
+      t_hold = positive("hold period must be > 0 (s)");
       iarg += 2;
     } else if (kw == "tmin") {
-      need(1);
-      t_floor = utils::numeric(FLERR, arg[iarg + 1], false, lmp);
-      if (!(t_floor > 0.0))
-        error->all(FLERR, "fix spinup: tmin must be > 0 (s), got {}", arg[iarg + 1]);
+      t_floor = positive("tmin must be > 0 (s)");
       iarg += 2;
     } else if (kw == "release") {
       need(1);

@@ -119,7 +119,8 @@ def test_real_triaxial_sweep_of_tiny_cases(tmp_path):
     row = rows[0]
     for p in ("50", "100", "200"):
         assert 1e6 < float(row[f"E@{p}kPa"]) < 1e9
-    assert 15 < float(row["phi"]) < 45
+    # the range of tests/test_triaxial.py for this dense specimen and mu_S = beta = 0.5
+    assert 25 < float(row["phi"]) < 55
     assert float(row["phi_lo"]) < float(row["phi"]) < float(row["phi_hi"])
     assert (out / "triaxial_phi.png").exists() and (out / "triaxial_table.md").exists()
     # the specimen was prepared once and shared by the three cases

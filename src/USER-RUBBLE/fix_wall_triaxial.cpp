@@ -27,7 +27,7 @@ using namespace FixConst;
 
 namespace {
 // Version tag of the restart record.
-constexpr double RESTART_VERSION = 2.0;
+constexpr double RESTART_VERSION = 3.0;
 // Automatic speed cap: a wall moves at most this fraction of the smallest radius per step, so
 // that a wall arriving at the cap speed loads its first contacts gently (overlap growth per step
 // well below the 1% production limit).
@@ -41,12 +41,12 @@ const char *const WALL_NAME[6] = {"xlo", "xhi", "ylo", "yhi", "zlo", "zhi"};
 ------------------------------------------------------------------------- */
 
 FixWallTriaxial::FixWallTriaxial(LAMMPS *lmp, int narg, char **arg) :
-    Fix(lmp, narg, arg), sigma(0.0), rate(0.0), strain_max(0.0), gain(0.1), vmax(0.0),
+    Fix(lmp, narg, arg), sigma(0.0), rate(0.0), strain_max(0.0), gain(0.1), integral(2000.0), vmax(0.0),
     vmax_user(0.0), kn_user(0.0), eps_user(0.0), iso_tol(0.0), iso_hold(0), stage(ISO), done(0),
     hold_count(0), stopped_run(false), nescaped(0.0)
 {
   for (int w = 0; w < NWALL; ++w) {
-    pos[w] = vel[w] = force_all[w] = stiff_all[w] = ncont_all[w] = stress[w] = 0.0;
+    pos[w] = vel[w] = drift[w] = force_all[w] = stiff_all[w] = ncont_all[w] = stress[w] = 0.0;
   }
   bool have_box = false, have_sigma = false;
   const char *stage_word = "iso";
@@ -100,6 +100,11 @@ FixWallTriaxial::FixWallTriaxial(LAMMPS *lmp, int narg, char **arg) :
       gain = utils::numeric(FLERR, val, false, lmp);
       if (!(gain > 0.0 && gain <= 1.0))
         error->all(FLERR, "fix wall/triaxial: gain must be in (0, 1], got {}", val);
+    } else if (key == "integral") {
+      integral = utils::numeric(FLERR, val, false, lmp);
+      if (!(integral == 0.0 || integral >= 1.0))
+        error->all(FLERR, "fix wall/triaxial: integral (servo integral time in steps) must be 0 "
+                   "(off) or >= 1, got {}", val);
     } else if (key == "vmax") {
       vmax_user = utils::numeric(FLERR, val, false, lmp);
       if (!(vmax_user > 0.0))
@@ -113,7 +118,7 @@ FixWallTriaxial::FixWallTriaxial(LAMMPS *lmp, int narg, char **arg) :
         error->all(FLERR, "fix wall/triaxial: eps_n must be in (0, 1], got {}", val);
     } else {
       error->all(FLERR, "fix wall/triaxial: unknown keyword '{}' (known: box, sigma, stage, rate, "
-                 "strain_max, gain, vmax, kn, eps_n, iso_tol)", key);
+                 "strain_max, gain, integral, vmax, kn, eps_n, iso_tol)", key);
     }
     iarg += 2;
   }
@@ -181,7 +186,8 @@ void FixWallTriaxial::set_stage(const char *word, const char *where)
 }
 
 /* ----------------------------------------------------------------------
-   fix_modify ID stage shear | rate R | strain_max E | sigma S | gain G | vmax V | iso_tol T N
+   fix_modify ID stage shear | rate R | strain_max E | sigma S | gain G | integral N | vmax V |
+   iso_tol T N
 ------------------------------------------------------------------------- */
 
 int FixWallTriaxial::modify_param(int narg, char **arg)
@@ -219,6 +225,15 @@ int FixWallTriaxial::modify_param(int narg, char **arg)
     gain = utils::numeric(FLERR, arg[1], false, lmp);
     if (!(gain > 0.0 && gain <= 1.0))
       error->all(FLERR, "fix_modify wall/triaxial: gain must be in (0, 1], got {}", arg[1]);
+    return 2;
+  }
+  if (key == "integral") {
+    integral = utils::numeric(FLERR, arg[1], false, lmp);
+    if (!(integral == 0.0 || integral >= 1.0))
+      error->all(FLERR, "fix_modify wall/triaxial: integral (servo integral time in steps) must "
+                 "be 0 (off) or >= 1, got {}", arg[1]);
+    if (integral == 0.0)
+      for (double &u : drift) u = 0.0;
     return 2;
   }
   if (key == "vmax") {
@@ -410,11 +425,16 @@ double FixWallTriaxial::area(int w) const
 }
 
 /* ----------------------------------------------------------------------
-   servo: outward speed s = gain A (sigma_w - sigma) / (K_w dt), capped at vmax, where K_w is the
-   summed normal stiffness of the wall's contacts. If the specimen behind the wall were rigid, one
-   step would remove the fraction `gain` of the stress error; the softer specimen makes the true
-   response slower, so the loop cannot overshoot (no oscillation) for gain <= 1. A wall without
-   contacts approaches at vmax.
+   servo: outward speed s = s_P + s_I. The proportional part s_P = gain A (sigma_w - sigma) /
+   (K_w dt), where K_w is the summed normal stiffness of the wall's contacts: if the specimen
+   behind the wall were rigid, one step would remove the fraction `gain` of the stress error; the
+   softer specimen makes the true response slower, so this part cannot overshoot for gain <= 1.
+   Alone it follows a specimen that keeps dilating (shear stage) with a steady lag, the stress
+   error that makes s_P equal the dilation speed. The integral part s_I, which accumulates s_P /
+   `integral` per step, takes that speed over within a few `integral` steps and leaves no steady
+   error; it is slow against the contact time scale, so it adds no oscillation. It only
+   accumulates while the wall touches particles and the speed is not capped (no wind-up while a
+   wall approaches at vmax). A wall without contacts approaches at vmax.
 ------------------------------------------------------------------------- */
 
 void FixWallTriaxial::servo()
@@ -426,13 +446,18 @@ void FixWallTriaxial::servo()
     if (stage == SHEAR && d == 2) {
       // constant engineering axial strain rate: each z wall moves at rate L0/2 inward
       vel[w] = -outward * 0.5 * rate * len0[2];
+      drift[w] = 0.0;
       continue;
     }
     double s;
-    if (stiff_all[w] > 0.0)
-      s = gain * area(w) * (stress[w] - sigma) / (stiff_all[w] * dt);
-    else
+    if (stiff_all[w] > 0.0) {
+      const double sp = gain * area(w) * (stress[w] - sigma) / (stiff_all[w] * dt);
+      s = sp + drift[w];
+      if (integral > 0.0 && std::fabs(s) < vmax) drift[w] += sp / integral;
+    } else {
       s = -vmax;
+      drift[w] = 0.0;
+    }
     if (s > vmax) s = vmax;
     if (s < -vmax) s = -vmax;
     vel[w] = outward * s;
@@ -519,6 +544,7 @@ void FixWallTriaxial::write_restart(FILE *fp)
   list.push_back(RESTART_VERSION);
   for (double p : pos) list.push_back(p);
   for (double u : vel) list.push_back(u);
+  for (double u : drift) list.push_back(u);
   for (double l : len0) list.push_back(l);
   list.push_back(sigma);
   list.push_back(rate);
@@ -527,6 +553,7 @@ void FixWallTriaxial::write_restart(FILE *fp)
   list.push_back((double) done);
   list.push_back((double) hold_count);
   list.push_back(gain);
+  list.push_back(integral);
   list.push_back(vmax_user);
   list.push_back(iso_tol);
   list.push_back((double) iso_hold);
@@ -544,6 +571,7 @@ void FixWallTriaxial::restart(char *buf)
   int k = 1;
   for (double &p : pos) p = list[k++];
   for (double &u : vel) u = list[k++];
+  for (double &u : drift) u = list[k++];
   for (double &l : len0) l = list[k++];
   sigma = list[k++];
   rate = list[k++];
@@ -552,6 +580,7 @@ void FixWallTriaxial::restart(char *buf)
   done = (int) list[k++];
   hold_count = (int) list[k++];
   gain = list[k++];
+  integral = list[k++];
   vmax_user = list[k++];
   iso_tol = list[k++];
   iso_hold = (int) list[k++];

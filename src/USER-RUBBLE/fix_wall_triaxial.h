@@ -48,6 +48,8 @@ class FixWallTriaxial : public Fix {
   double rate;          // axial (z) engineering strain rate in the shear stage (1/s)
   double strain_max;    // shear stage ends the run at this axial strain (<= 0: never)
   double gain;          // servo gain: fraction of the stress error removed per step
+  double integral;      // servo integral time (steps); 0: proportional only
+  double drift[NWALL];  // integral part of each wall's outward speed (m/s)
   double vmax;          // wall speed cap (m/s); <= 0 means automatic (set in init)
   double vmax_user;
   double kn_user, eps_user;    // wall contact law overrides (<= 0: take pair rubble's)

@@ -1,7 +1,8 @@
 """Drained triaxial tests: prepare specimens, run the deck, turn the runs into E, nu, phi and C.
 
 Data flow: :func:`prepare` (SPEC section 6: power-law cloud, gravitational collapse in
-``inputs/triaxial/in.prepare``, box carved from the interior) -> ``specimen_<preset>.in`` ->
+``inputs/triaxial/in.prepare``, box carved from the interior, frictionless wall compaction in
+``inputs/triaxial/in.compact``) -> ``specimen_<preset>.in`` ->
 :func:`run_test` (``inputs/triaxial/in.triaxial`` with ``fix wall/triaxial``) -> YAML thermo ->
 :class:`rubble.analysis.triaxial.TriaxialTest` -> :func:`strength` over three confining
 pressures -> :class:`rubble.analysis.strength.DruckerPragerFit`.
@@ -44,7 +45,7 @@ PRESETS: Dict[str, Preset] = {
     "paper": Preset((0.34, 0.34, 0.72), collapse_steps=30000),
     # ~1,600 particles: half the paper's edges
     "small": Preset((0.17, 0.17, 0.36), collapse_steps=18000),
-    # ~500 particles: the test suite's specimen (same grains, fewer of them)
+    # ~550 particles: the test suite's specimen (same grains, fewer of them)
     "tiny": Preset((0.12, 0.12, 0.24), collapse_steps=15000),
 }
 
@@ -127,7 +128,7 @@ def write_data(path: Path, x: np.ndarray, r: np.ndarray, box: np.ndarray) -> Non
 
 def prepare(preset: str = "small", outdir: str | Path = ".", seed: int = 1, nprocs: int = 1,
             steps: Optional[int] = None, g_surface: float = 20.0, soften: float = 25.0,
-            verbose: bool = False) -> dict:
+            sigma_prep: float = 50e3, verbose: bool = False) -> dict:
     """Prepare a triaxial specimen with the two-stage procedure of SPEC section 6.
 
     1. Radii from dN/dr ~ r^-3 (6-18 mm), placed at random in a spherical cloud at ~30% solid
@@ -139,15 +140,24 @@ def prepare(preset: str = "small", outdir: str | Path = ".", seed: int = 1, npro
        same steps per collision); the static overlaps at the end (self-weight of a few kPa) stay
        far below 1% of r_min, and the triaxial deck consolidates at the paper's k_N.
     2. The box of the preset, centred on the cloud's centre of mass, is carved from the interior:
-       particles lying entirely inside it are kept.
+       the particles whose centres lie inside it are kept. They hold the cloud's interior solid
+       fraction over the nominal box (the spheres sticking out of a face balance, on average,
+       the parts of the removed ones that stuck in), but the faces are rough and full of gaps.
+    3. Six walls start at the outermost sphere surfaces and close in, servo-controlled to
+       ``sigma_prep``, on frictionless contacts at the paper's k_N and dt (``in.compact``): the
+       particles of the rough layer slide into the gaps, so the specimen packs like the cloud
+       interior except for the thin layer that any flat wall loosens. (Keeping only the spheres
+       entirely inside the box instead leaves a layer about half a grain thick along every face:
+       0.39 in the tiny box, 0.46 in the small one.)
 
     Returns
     -------
     dict
-        ``n`` (particles kept), ``packing`` (solid fraction of the carved box), ``anisotropy``
-        (fabric anisotropy of the contacts inside the box, 0 = isotropic; see
-        ``rubble.analysis.contacts``), ``n_contacts``, ``G``, ``specimen`` (the include file for
-        ``in.triaxial``), ``seconds``.
+        ``n`` (particles kept), ``packing`` (solid fraction of the wall box after compaction),
+        ``packing_carved`` (solid fraction of the carved particles over the nominal box),
+        ``walls`` (the six final wall positions, m), ``anisotropy`` (fabric anisotropy of the
+        specimen's contacts after compaction, 0 = isotropic; see ``rubble.analysis.contacts``),
+        ``n_contacts``, ``G``, ``specimen`` (the include file for ``in.triaxial``), ``seconds``.
     """
     from .. import runtime
     from ..analysis.contacts import ContactOrientation
@@ -183,39 +193,56 @@ def prepare(preset: str = "small", outdir: str | Path = ".", seed: int = 1, npro
     atoms = read_dump(out / f"{tag}.atoms.dump")[-1]
     xs = atoms.columns_of("x", "y", "z")
     rs = np.asarray(atoms["radius"])
-    ids = np.asarray(atoms["id"]).astype(int)
     com = (xs * rs[:, None] ** 3).sum(0) / (rs**3).sum()
-    lo, hi = com - box / 2, com + box / 2
-    inside = np.all((xs - rs[:, None] >= lo) & (xs + rs[:, None] <= hi), axis=1)
-    # shift so the specimen box starts at the origin corner -box/2
+    inside = np.all((xs >= com - box / 2) & (xs <= com + box / 2), axis=1)
+    # shift so the specimen box is centred on the origin
     xk = xs[inside] - com
     rk = rs[inside]
-    packing = float((4.0 / 3.0 * math.pi * rk**3).sum() / np.prod(box))
-
-    # fabric of the contacts with both particles in the box
-    contacts = read_dump(out / f"{tag}.contacts.dump")[-1]
-    keep_ids = set(ids[inside].tolist())
-    i1 = np.asarray(contacts["id1"]).astype(int)
-    i2 = np.asarray(contacts["id2"]).astype(int)
-    sel = np.array([a in keep_ids and b in keep_ids for a, b in zip(i1, i2)], bool)
-    normals = contacts.columns_of("nx", "ny", "nz")[sel]
-    aniso = float(ContactOrientation().compute(normals=normals).anisotropy) if sel.any() \
-        else float("nan")
+    solid = float((4.0 / 3.0 * math.pi * rk**3).sum())
+    packing_carved = solid / float(np.prod(box))
 
     # simulation box with room for the lateral walls to move out (dilation) and a margin
     sim = np.column_stack([-0.75 * box, 0.75 * box])
-    sim[2] = [-0.55 * box[2], 0.55 * box[2]]
-    write_data(out / f"specimen_{preset}.data", xk, rk, sim)
-    walls = " ".join(f"{v:.17g}" for d in range(3) for v in (-box[d] / 2, box[d] / 2))
-    inc = out / f"specimen_{preset}.in"
+    sim[2] = [-0.6 * box[2], 0.6 * box[2]]
+    carved = f"carved_{preset}"
+    write_data(out / f"{carved}.data", xk, rk, sim)
+    start = np.column_stack([(xk - rk[:, None]).min(0), (xk + rk[:, None]).max(0)]).ravel()
+    (out / f"{carved}.in").write_text(
+        f"read_data {carved}.data\n"
+        f"variable wall_box string \"{' '.join(f'{v:.17g}' for v in start)}\"\n")
+
+    spec = f"specimen_{preset}"
+    log = f"log.compact_{preset}"
+    runtime.run_deck(DECK_DIR / "in.compact",
+                     dict(specimen=f"{carved}.in", sigma_prep=sigma_prep, kn=KN_PAPER,
+                          dt=DT_PAPER, out=spec),
+                     nprocs=nprocs, cwd=out, log=log, screen=verbose)
+    line = [ln for ln in (out / log).read_text().splitlines() if ln.startswith("COMPACT")][-1]
+    words = line.split()
+    if float(words[words.index("done") + 1]) != 1.0:
+        raise RuntimeError(f"specimen {preset}: the compaction walls did not settle at "
+                           f"sigma_prep = {sigma_prep:g} Pa within its step budget ({line})")
+    walls = np.array([float(w) for w in words[words.index("walls") + 1:]])
+    packing = solid / float(np.prod(walls[1::2] - walls[0::2]))
+
+    # fabric of the specimen's particle-particle contacts
+    contacts = read_dump(out / f"{spec}.contacts.dump")[-1]
+    normals = contacts.columns_of("nx", "ny", "nz")
+    n_contacts = len(normals)
+    aniso = float(ContactOrientation().compute(normals=normals).anisotropy) if n_contacts \
+        else float("nan")
+
+    inc = out / f"{spec}.in"
     inc.write_text(
         f"# specimen {preset}: {int(inside.sum())} particles carved from a collapsed cloud of "
-        f"{len(rs)} (seed {seed})\n"
-        f"# packing fraction of the carved box {packing:.4f}, fabric anisotropy {aniso:.4f}\n"
-        f"read_data specimen_{preset}.data\n"
-        f"variable wall_box string \"{walls}\"\n")
-    return dict(n=int(inside.sum()), n_cloud=int(len(rs)), packing=packing, anisotropy=aniso,
-                n_contacts=int(sel.sum()), G=G, specimen=str(inc), seconds=time.time() - t0)
+        f"{len(rs)} (seed {seed}), compacted by frictionless walls at {sigma_prep:g} Pa\n"
+        f"# packing fraction {packing:.4f} (carved, over the nominal box: {packing_carved:.4f}), "
+        f"fabric anisotropy {aniso:.4f}\n"
+        f"read_data {spec}.data\n"
+        f"variable wall_box string \"{' '.join(f'{v:.17g}' for v in walls)}\"\n")
+    return dict(n=int(inside.sum()), n_cloud=int(len(rs)), packing=packing,
+                packing_carved=packing_carved, walls=walls.tolist(), anisotropy=aniso,
+                n_contacts=n_contacts, G=G, specimen=str(inc), seconds=time.time() - t0)
 
 
 # --------------------------------------------------------------------------- one test
@@ -336,9 +363,10 @@ def format_row(mu_s, beta, c, fit, runs) -> str:
 
 def _cmd_prepare(args) -> int:
     res = prepare(args.preset, args.outdir, seed=args.seed, nprocs=args.np, steps=args.steps,
-                  verbose=True)
+                  sigma_prep=args.sigma_prep, verbose=True)
     print(f"specimen {args.preset}: {res['n']} particles (from a cloud of {res['n_cloud']}), "
-          f"packing fraction {res['packing']:.4f}, fabric anisotropy {res['anisotropy']:.4f} "
+          f"packing fraction {res['packing']:.4f} (carved box {res['packing_carved']:.4f}), "
+          f"fabric anisotropy {res['anisotropy']:.4f} "
           f"over {res['n_contacts']} contacts, G = {res['G']:.4g} (scaled), "
           f"{res['seconds']:.0f} s -> {res['specimen']}")
     return 0
@@ -412,12 +440,14 @@ def register(subparsers) -> None:
     sub = top.add_subparsers(dest="triaxial_command", metavar="STEP")
     top.set_defaults(func=lambda a: (top.print_help(), 1)[1])
 
-    s = sub.add_parser("prepare", help="make a specimen (cloud collapse, carve the box)",
+    s = sub.add_parser("prepare", help="make a specimen (cloud collapse, carve the box, compact)",
                        epilog="example: rubble triaxial prepare --preset tiny --outdir runs")
     s.add_argument("--preset", default="small", choices=sorted(PRESETS))
     s.add_argument("--outdir", default="triaxial-runs")
     s.add_argument("--seed", type=int, default=1)
     s.add_argument("--steps", type=int, default=None, help="collapse steps (preset default)")
+    s.add_argument("--sigma-prep", type=float, default=50e3,
+                   help="stress of the frictionless wall compaction (Pa, default 50e3)")
     s.add_argument("-np", type=int, default=1)
     s.set_defaults(func=_cmd_prepare)
 

@@ -14,6 +14,7 @@
 #include "utils.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -32,7 +33,7 @@ namespace {
 // resolution of double-precision coordinates, so only (nearly) coincident centres get here.
 constexpr int MAX_DEPTH = 40;
 // Number of entries of the global output vector.
-constexpr int NVECTOR = 10;
+constexpr int NVECTOR = 11;
 // Version tag of the restart record.
 constexpr double RESTART_VERSION = 1.0;
 // Accepted cells with this few particles are summed particle by particle: that is exact and
@@ -40,6 +41,9 @@ constexpr double RESTART_VERSION = 1.0;
 constexpr int SMALL_CELL_MONOPOLE = 1;
 constexpr int SMALL_CELL_QUADRUPOLE = 2;
 constexpr int SMALL_CELL_OCTUPOLE = 4;
+// Default leaf and group sizes of mode tree (and direct) and of mode fmm.
+constexpr int TREE_LEAF = 8, TREE_NGROUP = 32;
+constexpr int FMM_LEAF = 16, FMM_NGROUP = 64;
 // Values per cell in the interaction list: com (3), mass, quadrupole (6), octupole (10).
 constexpr int CSTRIDE = 20;
 
@@ -243,17 +247,362 @@ __attribute__((target("avx2,fma"))) void pc_avx2(const double *const *c, int lo,
   if (l < hi) pc_scalar<ORDER>(c, l, hi, xi, yi, zi, f);
 }
 #endif
+
+// ---------------------------------------------------------------------------------------------
+// Cartesian Taylor expansions for mode fmm (cell-cell interactions, Dehnen 2002).
+//
+// Symmetric tensors are stored by multi-index alpha = (a, b, c) (x^a y^b z^c): all multi-indices
+// of |alpha| <= P in one array, ordered by |alpha|, then by decreasing a, then decreasing b. For
+// |alpha| = 2 and 3 this is the order of Moments::q and Moments::o (xx xy xz yy yz zz, ...).
+//
+// Potential of a source cell S (G = 1) at x = z_T + b near a target centre z_T, with
+// R = z_T - z_S, source offsets a_j = x_j - z_S and D_alpha = d^alpha (1/|R|):
+//   Phi(z_T + b) = sum_beta C_beta b^beta / beta!,
+//   C_beta = -sum_alpha (-1)^|alpha| Mhat_alpha D_{alpha+beta} / alpha!,  |alpha| + |beta| <= P,
+// where Mhat_alpha are the traceless moments of S (mass, Q/3 and O' of compute_moments(): the
+// trace parts vanish against the harmonic D, and the dipole about the centre of mass is zero).
+// This is the Taylor series of 1/|R + b - a| truncated at total order P in (a, b), so the error
+// of the field falls as ((|a| + |b|) / |R|)^P. P = 4 with the octupole is the field of the
+// particle-cell kernel of order 3 plus the variation across the target to the same order.
+//   D_alpha = sum_j [prod_d alpha_d! / (2^j_d j_d! (alpha_d - 2 j_d)!)] R^(alpha-2j) g_(|alpha|-|j|)
+// with g_k = (-1)^k (2k-1)!! / |R|^(2k+1) (each j_d pairs two x_d derivatives into a Kronecker
+// delta). Shifting an expansion by s (L2L) is C'_beta = sum_gamma C_(beta+gamma) s^gamma / gamma!
+// and the field at b (L2P) is a_d = -sum_gamma C_(gamma+e_d) b^gamma / gamma!.
+// All index arithmetic is done at compile time into term tables; the loops over them are fully
+// unrolled, so each kernel compiles to straight-line code.
+// ---------------------------------------------------------------------------------------------
+namespace taylor {
+
+struct MultiIndex {
+  int e[3];
+};
+struct MonoStep {    // monomial i = monomial parent times r[axis]
+  int parent, axis;
+};
+struct DTerm {    // D[out] += coef * R^mono * g[g]
+  int out, mono, g;
+  double coef;
+};
+struct Term {    // out[out] += w * A[a] * B[b]
+  int out, a, b;
+  double w;
+};
+
+constexpr int ncoef(int p)    // number of multi-indices with |alpha| <= p
+{
+  return p < 0 ? 0 : (p + 1) * (p + 2) * (p + 3) / 6;
+}
+
+constexpr int index(int a, int b, int c)
+{
+  const int k = a + b + c;
+  return ncoef(k - 1) + (k - a) * (k - a + 1) / 2 + c;
+}
+
+constexpr int order(const MultiIndex &m)
+{
+  return m.e[0] + m.e[1] + m.e[2];
+}
+
+constexpr double factorial(int n)
+{
+  return n <= 1 ? 1.0 : n * factorial(n - 1);
+}
+
+constexpr double inv_fact(const MultiIndex &m)
+{
+  return 1.0 / (factorial(m.e[0]) * factorial(m.e[1]) * factorial(m.e[2]));
+}
+
+template <int P> constexpr std::array<MultiIndex, ncoef(P)> make_indices()
+{
+  std::array<MultiIndex, ncoef(P)> t{};
+  for (int k = 0; k <= P; ++k)
+    for (int a = k; a >= 0; --a)
+      for (int b = k - a; b >= 0; --b) t[index(a, b, k - a - b)] = {{a, b, k - a - b}};
+  return t;
+}
+
+template <int P> constexpr std::array<MonoStep, ncoef(P)> make_mono()
+{
+  const auto mi = make_indices<P>();
+  std::array<MonoStep, ncoef(P)> t{};
+  for (int i = 1; i < ncoef(P); ++i) {
+    MultiIndex p = mi[i];
+    const int d = p.e[0] > 0 ? 0 : (p.e[1] > 0 ? 1 : 2);
+    --p.e[d];
+    t[i] = {index(p.e[0], p.e[1], p.e[2]), d};
+  }
+  return t;
+}
+
+template <int P> constexpr int count_dterms()
+{
+  const auto mi = make_indices<P>();
+  int n = 0;
+  for (const MultiIndex &m : mi) n += (m.e[0] / 2 + 1) * (m.e[1] / 2 + 1) * (m.e[2] / 2 + 1);
+  return n;
+}
+
+template <int P> constexpr std::array<DTerm, count_dterms<P>()> make_dterms()
+{
+  const auto mi = make_indices<P>();
+  std::array<DTerm, count_dterms<P>()> t{};
+  int n = 0;
+  for (int i = 0; i < ncoef(P); ++i) {
+    const MultiIndex m = mi[i];
+    for (int jx = 0; 2 * jx <= m.e[0]; ++jx)
+      for (int jy = 0; 2 * jy <= m.e[1]; ++jy)
+        for (int jz = 0; 2 * jz <= m.e[2]; ++jz) {
+          const int j[3] = {jx, jy, jz};
+          double coef = 1.0;
+          for (int d = 0; d < 3; ++d)
+            coef *= factorial(m.e[d]) /
+                (factorial(j[d]) * factorial(m.e[d] - 2 * j[d]) * double(1 << j[d]));
+          t[n++] = {i, index(m.e[0] - 2 * jx, m.e[1] - 2 * jy, m.e[2] - 2 * jz),
+                    order(m) - jx - jy - jz, coef};
+        }
+  }
+  return t;
+}
+
+// The moments of the interaction-list rows (see pc_scalar): 3 mass, 4..9 the quadrupole
+// Q = 3 Mhat, 10..19 the traceless octupole O'. A cell of multipole order MORDER has the mass,
+// and from MORDER 2 on Q, from 3 on O'.
+constexpr bool used_moment(int k, int morder)
+{
+  return k == 0 || (k == 2 && morder >= 2) || (k == 3 && morder >= 3);
+}
+
+constexpr int source_row(const MultiIndex &m)
+{
+  const int k = order(m);
+  const int pos = index(m.e[0], m.e[1], m.e[2]) - ncoef(k - 1);
+  return k == 0 ? 3 : (k == 2 ? 4 + pos : 10 + pos);
+}
+
+template <int P, int MORDER> constexpr int count_m2l()
+{
+  const auto mi = make_indices<P>();
+  int n = 0;
+  for (const MultiIndex &a : mi)
+    if (used_moment(order(a), MORDER))
+      for (const MultiIndex &b : mi)
+        if (order(a) + order(b) <= P) ++n;
+  return n;
+}
+
+// M2L: C[out] += w * row[a] * D[b]; the weight w depends on the row a only (see m2l_weights)
+template <int P, int MORDER> constexpr std::array<Term, count_m2l<P, MORDER>()> make_m2l()
+{
+  const auto mi = make_indices<P>();
+  std::array<Term, count_m2l<P, MORDER>()> t{};
+  int n = 0;
+  for (const MultiIndex &a : mi) {
+    const int ka = order(a);
+    if (!used_moment(ka, MORDER)) continue;
+    const double scale = ka == 2 ? 1.0 / 3.0 : 1.0;    // Mhat = Q / 3
+    const double sign = (ka % 2) ? 1.0 : -1.0;          // -(-1)^|alpha|
+    for (int ib = 0; ib < ncoef(P); ++ib) {
+      const MultiIndex b = mi[ib];
+      if (ka + order(b) > P) continue;
+      t[n++] = {ib, source_row(a), index(a.e[0] + b.e[0], a.e[1] + b.e[1], a.e[2] + b.e[2]),
+                sign * scale * inv_fact(a)};
+    }
+  }
+  return t;
+}
+
+// the weight of each interaction-list row in the M2L terms, -(-1)^|alpha| / alpha! (1/3 more for
+// the quadrupole rows); 0 for rows not used
+template <int P, int MORDER> constexpr std::array<double, 20> m2l_weights()
+{
+  std::array<double, 20> w{};
+  for (const Term &t : make_m2l<P, MORDER>()) w[t.a] = t.w;
+  return w;
+}
+
+template <int P> constexpr int count_l2l()
+{
+  const auto mi = make_indices<P>();
+  int n = 0;
+  for (const MultiIndex &b : mi)
+    for (const MultiIndex &g : mi)
+      if (order(b) + order(g) <= P) ++n;
+  return n;
+}
+
+// L2L: C'[out] += w * C[a] * s^mono[b]
+template <int P> constexpr std::array<Term, count_l2l<P>()> make_l2l()
+{
+  const auto mi = make_indices<P>();
+  std::array<Term, count_l2l<P>()> t{};
+  int n = 0;
+  for (int ib = 0; ib < ncoef(P); ++ib)
+    for (int ig = 0; ig < ncoef(P); ++ig) {
+      const MultiIndex b = mi[ib], g = mi[ig];
+      if (order(b) + order(g) > P) continue;
+      t[n++] = {ib, index(b.e[0] + g.e[0], b.e[1] + g.e[1], b.e[2] + g.e[2]), ig, inv_fact(g)};
+    }
+  return t;
+}
+
+// L2P: out 0 = potential, 1..3 = minus the acceleration; out += w * C[a] * b^mono[b]
+template <int P> constexpr std::array<Term, ncoef(P) + 3 * ncoef(P - 1)> make_l2p()
+{
+  const auto mi = make_indices<P>();
+  std::array<Term, ncoef(P) + 3 * ncoef(P - 1)> t{};
+  int n = 0;
+  for (int ib = 0; ib < ncoef(P); ++ib) t[n++] = {0, ib, ib, inv_fact(mi[ib])};
+  for (int d = 0; d < 3; ++d)
+    for (int ig = 0; ig < ncoef(P - 1); ++ig) {
+      MultiIndex g = mi[ig];
+      const double w = inv_fact(g);
+      ++g.e[d];
+      t[n++] = {1 + d, index(g.e[0], g.e[1], g.e[2]), ig, w};
+    }
+  return t;
+}
+
+template <int P> struct Tables {
+  static constexpr int NC = ncoef(P);
+  static constexpr auto mono = make_mono<P>();
+  static constexpr auto dterms = make_dterms<P>();
+  static constexpr auto l2l = make_l2l<P>();
+  static constexpr auto l2p = make_l2p<P>();
+};
+
+// Order P of the expansions for a multipole order of the cells: the field keeps every term of
+// the particle-cell kernel of that order.
+constexpr int expansion_order(int morder)
+{
+  return morder >= 3 ? 4 : (morder == 2 ? 3 : 2);
+}
+
+// One lane type per instruction set: plain doubles and, when the file is compiled for AVX2 and
+// FMA (the default RUBBLE_ARCH on such a CPU), the four doubles of an AVX register.
+struct Lane1 {
+  using V = double;
+  static constexpr int W = 1;
+  static V load(const double *p) { return *p; }
+  static V set1(double x) { return x; }
+  static V rsqrt(V x) { return 1.0 / std::sqrt(x); }
+  static double sum(V x) { return x; }
+};
+#if defined(__AVX2__) && defined(__FMA__)
+#define RUBBLE_GRAVITY_VEC4 1
+struct Lane4 {
+  using V = __m256d;
+  static constexpr int W = 4;
+  static V load(const double *p) { return _mm256_loadu_pd(p); }
+  static V set1(double x) { return _mm256_set1_pd(x); }
+  static V rsqrt(V x) { return _mm256_set1_pd(1.0) / _mm256_sqrt_pd(x); }
+  static double sum(V v)
+  {
+    const __m128d lo = _mm256_castpd256_pd128(v), hi = _mm256_extractf128_pd(v, 1);
+    const __m128d s = _mm_add_pd(lo, hi);
+    return _mm_cvtsd_f64(_mm_add_sd(s, _mm_unpackhi_pd(s, s)));
+  }
+};
+#endif
+
+// Adds to C the local expansion about z of the cells [lo, hi) of an interaction list (rows as in
+// pc_scalar), one source cell per lane; returns where it stopped (a multiple of the lane width).
+template <int MORDER, class L>
+int m2l_lanes(const double *const *c, int lo, int hi, const double *z, double *C)
+{
+  constexpr int P = expansion_order(MORDER);
+  using T = Tables<P>;
+  using V = typename L::V;
+  constexpr int NC = T::NC;
+  static constexpr auto m2l = make_m2l<P, MORDER>();
+  static constexpr auto weight = m2l_weights<P, MORDER>();
+  const V zx = L::set1(z[0]), zy = L::set1(z[1]), zz = L::set1(z[2]);
+  V acc[NC];
+  for (int i = 0; i < NC; ++i) acc[i] = L::set1(0.0);
+  int l = lo;
+  for (; l + L::W <= hi; l += L::W) {
+    const V r[3] = {zx - L::load(c[0] + l), zy - L::load(c[1] + l), zz - L::load(c[2] + l)};
+    const V rinv = L::rsqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
+    const V rinv2 = rinv * rinv;
+    V g[P + 1];
+    g[0] = rinv;
+    for (int k = 1; k <= P; ++k) g[k] = L::set1(1.0 - 2.0 * k) * g[k - 1] * rinv2;
+    V mono[NC];
+    mono[0] = L::set1(1.0);
+#pragma GCC unroll 64
+    for (int i = 1; i < NC; ++i) mono[i] = mono[T::mono[i].parent] * r[T::mono[i].axis];
+    V d[NC];
+    for (int i = 0; i < NC; ++i) d[i] = L::set1(0.0);
+#pragma GCC unroll 256
+    for (int t = 0; t < (int) T::dterms.size(); ++t)
+      d[T::dterms[t].out] += mono[T::dterms[t].mono] * (L::set1(T::dterms[t].coef) * g[T::dterms[t].g]);
+    V src[20];
+#pragma GCC unroll 20
+    for (int k = 3; k < 20; ++k)
+      if (weight[k] != 0.0) src[k] = L::set1(weight[k]) * L::load(c[k] + l);
+#pragma GCC unroll 256
+    for (int t = 0; t < (int) m2l.size(); ++t) acc[m2l[t].out] += src[m2l[t].a] * d[m2l[t].b];
+  }
+  for (int i = 0; i < NC; ++i) C[i] += L::sum(acc[i]);
+  return l;
+}
+
+template <int MORDER>
+void m2l_list(const double *const *c, int n, const double *z, double *C, bool simd)
+{
+  int l = 0;
+#ifdef RUBBLE_GRAVITY_VEC4
+  if (simd) l = m2l_lanes<MORDER, Lane4>(c, 0, n, z, C);
+#else
+  (void) simd;
+#endif
+  if (l < n) m2l_lanes<MORDER, Lane1>(c, l, n, z, C);
+}
+
+// out += the expansion C shifted by s (the new centre minus the old)
+template <int P> void l2l(const double *C, const double *s, double *out)
+{
+  using T = Tables<P>;
+  double mono[T::NC];
+  mono[0] = 1.0;
+#pragma GCC unroll 64
+  for (int i = 1; i < T::NC; ++i) mono[i] = mono[T::mono[i].parent] * s[T::mono[i].axis];
+#pragma GCC unroll 512
+  for (int t = 0; t < (int) T::l2l.size(); ++t)
+    out[T::l2l[t].out] += T::l2l[t].w * C[T::l2l[t].a] * mono[T::l2l[t].b];
+}
+
+// the field of the expansion C at offset b from its centre, added to f
+template <int P> void l2p(const double *C, const double *b, Field &f)
+{
+  using T = Tables<P>;
+  double mono[T::NC];
+  mono[0] = 1.0;
+#pragma GCC unroll 64
+  for (int i = 1; i < T::NC; ++i) mono[i] = mono[T::mono[i].parent] * b[T::mono[i].axis];
+  double out[4] = {0.0, 0.0, 0.0, 0.0};
+#pragma GCC unroll 256
+  for (int t = 0; t < (int) T::l2p.size(); ++t)
+    out[T::l2p[t].out] += T::l2p[t].w * C[T::l2p[t].a] * mono[T::l2p[t].b];
+  f.ph += out[0];
+  f.ax -= out[1];
+  f.ay -= out[2];
+  f.az -= out[3];
+}
+
+}    // namespace taylor
 }    // namespace
 
 /* ---------------------------------------------------------------------- */
 
 FixGravityTree::FixGravityTree(LAMMPS *lmp, int narg, char **arg) :
     Fix(lmp, narg, arg), gconst(6.674e-11), theta(0.5), order(3), mode(TREE), refresh_every(1),
-    soft(-1.0), eps2(0.0), use_simd(true), leafsize(8), groupsize(32), ntotal(0), depth(0),
+    soft(-1.0), eps2(0.0), use_simd(true), leafsize(-1), groupsize(-1), ntotal(0), depth(0),
     field_valid(false),
     last_refresh(-1), energy(0.0), energy_corr_local(0.0), energy_corr_step(-1),
     energy_step(-1), energy_now(0.0), time_last(0.0), time_total(0.0), nevals(0.0),
-    inter_pp(0.0), inter_pc(0.0), treedepth_out(0.0), ncells_out(0.0)
+    inter_pp(0.0), inter_pc(0.0), inter_cc(0.0), treedepth_out(0.0), ncells_out(0.0)
 {
   com_all[0] = com_all[1] = com_all[2] = 0.0;
 
@@ -262,7 +611,8 @@ FixGravityTree::FixGravityTree(LAMMPS *lmp, int narg, char **arg) :
     const std::string key = arg[iarg];
     if (iarg + 1 >= narg)
       error->all(FLERR, "fix gravity/tree: keyword '{}' needs a value (fix ID group gravity/tree "
-                 "[theta t] [order 0|2|3] [every k] [G g] [mode tree|direct] [soft eps|auto])",
+                 "[theta t] [order 0|2|3] [every k] [G g] [mode tree|fmm|direct] [soft eps|auto] "
+                 "[simd yes|no] [leaf n] [ngroup n])",
                  key);
     const char *val = arg[iarg + 1];
     if (key == "theta") {
@@ -294,10 +644,13 @@ FixGravityTree::FixGravityTree(LAMMPS *lmp, int narg, char **arg) :
       const std::string v = val;
       if (v == "tree")
         mode = TREE;
+      else if (v == "fmm")
+        mode = FMM;
       else if (v == "direct")
         mode = DIRECT;
       else
-        error->all(FLERR, "fix gravity/tree: mode must be 'tree' or 'direct', got '{}'", v);
+        error->all(FLERR, "fix gravity/tree: mode must be 'tree', 'fmm' or 'direct', got '{}'",
+                   v);
     } else if (key == "soft") {
       if (strcmp(val, "auto") == 0)
         soft = -1.0;
@@ -322,6 +675,10 @@ FixGravityTree::FixGravityTree(LAMMPS *lmp, int narg, char **arg) :
     }
     iarg += 2;
   }
+  // Defaults per mode: the cell-cell interactions of mode fmm pay off on larger groups, whose
+  // local expansion serves more particles (measured in bench/gravity_tree.py).
+  if (leafsize < 0) leafsize = mode == FMM ? FMM_LEAF : TREE_LEAF;
+  if (groupsize < 0) groupsize = mode == FMM ? FMM_NGROUP : TREE_NGROUP;
   if (groupsize < leafsize) groupsize = leafsize;
 #ifdef RUBBLE_GRAVITY_AVX2
   use_simd = use_simd && __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
@@ -569,7 +926,7 @@ void FixGravityTree::build_tree()
   const std::vector<double> sx(gx);    // positions in sorted order, indexed through tperm
   std::vector<int> scratch(ntotal);
   cells.reserve(2 * (ntotal / std::max(1, leafsize) + 1) + 16);
-  build_cell(0, ntotal, centre, half, 0, false, scratch, sx);
+  build_cell(0, ntotal, centre, half, 0, -1, false, scratch, sx);
 
   // permute particle data into tree order
   std::vector<double> m2(ntotal);
@@ -584,19 +941,22 @@ void FixGravityTree::build_tree()
 }
 
 int FixGravityTree::build_cell(int first, int count, const double centre[3], double half, int lvl,
-                               bool in_group, std::vector<int> &scratch,
+                               int parent, bool in_group, std::vector<int> &scratch,
                                const std::vector<double> &sx)
 {
   const int c = static_cast<int>(cells.size());
   cells.push_back(Cell());
   cells[c].first = first;
   cells[c].count = count;
+  cells[c].parent = parent;
+  cells[c].group = -1;
   depth = std::max(depth, lvl);
   const bool leaf = count <= leafsize || lvl >= MAX_DEPTH;
   cells[c].leaf = leaf ? 1 : 0;
   bool is_group = false;
   if (!in_group && (count <= groupsize || leaf)) {
     is_group = true;
+    cells[c].group = static_cast<int>(groups.size());
     groups.push_back(c);
   }
   if (!leaf) {
@@ -623,7 +983,7 @@ int FixGravityTree::build_cell(int first, int count, const double centre[3], dou
       if (n_oct[o] == 0) continue;
       const double cc[3] = {centre[0] + ((o & 1) ? h : -h), centre[1] + ((o & 2) ? h : -h),
                             centre[2] + ((o & 4) ? h : -h)};
-      build_cell(start[o], n_oct[o], cc, h, lvl + 1, in_group || is_group, scratch, sx);
+      build_cell(start[o], n_oct[o], cc, h, lvl + 1, c, in_group || is_group, scratch, sx);
     }
   }
   cells[c].next = static_cast<int>(cells.size());
@@ -715,11 +1075,11 @@ void FixGravityTree::compute_moments()
     mo.o[9] = m3[9] - 3.0 * tz;    // zzz
 
     const double bmax = std::sqrt(b2);
+    cell.rmax = bmax;
     // theta = 0 opens every cell (exact sum). theta > 1 still keeps the target outside the
     // cell's b_max sphere, where the expansion converges.
     cell.crit = theta > 0.0 ? std::max(bmax / theta, bmax) : std::numeric_limits<double>::max();
   }
-
   // the multipoles packed contiguously for the particle-cell kernel
   mpole.resize((size_t) CSTRIDE * ncell);
   for (int c = 0; c < ncell; ++c) {
@@ -805,8 +1165,10 @@ void FixGravityTree::walk_group(int g)
 ------------------------------------------------------------------------- */
 
 template <int ORDER>
-void FixGravityTree::eval_targets(int first, int count, double &npp, double &npc)
+void FixGravityTree::eval_targets(int first, int count, double &npp, double &npc,
+                                  const double *expansion, const double *centre)
 {
+  constexpr int P = taylor::expansion_order(ORDER);
   const int nr = static_cast<int>(prange.size()) / 2;
   const int nc = static_cast<int>(cidx.size());
   int np = 0;
@@ -862,12 +1224,199 @@ void FixGravityTree::eval_targets(int first, int count, double &npp, double &npc
       pp_scalar(X, Y, Z, M, plo, phi_, xi, yi, zi, eps2, fl);
       if (nc > 0) pc_scalar<ORDER>(rows, 0, nc, xi, yi, zi, fl);
     }
+    if (expansion) {
+      const double b[3] = {xi - centre[0], yi - centre[1], zi - centre[2]};
+      taylor::l2p<P>(expansion, b, fl);
+    }
     acc[3 * k] = gconst * fl.ax;
     acc[3 * k + 1] = gconst * fl.ay;
     acc[3 * k + 2] = gconst * fl.az;
     phi[k] = gconst * fl.ph;
     npp += np;
     npc += nc;
+  }
+}
+
+
+/* ----------------------------------------------------------------------
+   mode fmm, step 1: the dual walk (Dehnen 2002) over pairs of a target cell t (holding atoms of
+   this rank) and a source cell s. A pair is taken as one cell-cell interaction when the two
+   b_max spheres are far apart, |c_t - c_s| > (b_t + b_s) max(1/theta, 1); otherwise the bigger
+   cell is split. Target cells stop at the groups, whose pairs are left to walk_group_fmm(). The
+   interaction is one-sided (s acts on t only, not both ways), so the work of a rank is that of
+   its own atoms and every cell sees the same pairs in the same order whatever the rank count.
+------------------------------------------------------------------------- */
+
+void FixGravityTree::dual_walk(int t, int s)
+{
+  const Cell &ct = cells[t];
+  if (ct.group >= 0) {
+    deferred.push_back(ct.group);
+    deferred.push_back(s);
+    return;
+  }
+  const Cell &cs = cells[s];
+  // crit = max(b_max / theta, b_max) (infinite for theta = 0, so nothing is accepted)
+  const double d2 =
+      sq(ct.com[0] - cs.com[0]) + sq(ct.com[1] - cs.com[1]) + sq(ct.com[2] - cs.com[2]);
+  const double reach = ct.crit + cs.crit;
+  if (d2 > reach * reach) {
+    m2l_pairs.push_back(t);
+    m2l_pairs.push_back(s);
+    return;
+  }
+  if (cs.leaf || ct.rmax >= cs.rmax) {
+    for (int k = t + 1; k < ct.next; k = cells[k].next)
+      if (owns_any(cells[k])) dual_walk(k, s);
+  } else {
+    for (int k = s + 1; k < cs.next; k = cells[k].next) dual_walk(t, k);
+  }
+}
+
+/* ----------------------------------------------------------------------
+   mode fmm, step 2: the lists of group g from the source cells the dual walk left to it. Far
+   cells go into the group's local expansion (M2L); nearer ones that pass the particle-cell
+   criterion of mode tree for every particle of the group are summed per particle (M2P); the
+   rest is opened down to leaves, whose particles are summed pair by pair.
+------------------------------------------------------------------------- */
+
+void FixGravityTree::walk_group_fmm(int g, const int *src, int nsrc)
+{
+  prange.clear();
+  cidx.clear();
+  lidx.clear();
+  const Cell &cg = cells[groups[g]];
+  const double rg = cg.rmax;
+  const int small = order == 3   ? SMALL_CELL_OCTUPOLE
+      : order == 2                 ? SMALL_CELL_QUADRUPOLE
+                                   : SMALL_CELL_MONOPOLE;
+  const Cell *cl = cells.data();
+  auto push_particles = [this](const Cell &c) {
+    const size_t n = prange.size();
+    if (n > 0 && prange[n - 2] + prange[n - 1] == c.first)
+      prange[n - 1] += c.count;
+    else {
+      prange.push_back(c.first);
+      prange.push_back(c.count);
+    }
+  };
+  for (int i = 0; i < nsrc; ++i) {
+    int n = src[i];
+    const int end = cl[n].next;
+    while (n < end) {
+      const Cell &c = cl[n];
+      const double d2 =
+          sq(c.com[0] - cg.com[0]) + sq(c.com[1] - cg.com[1]) + sq(c.com[2] - cg.com[2]);
+      const double far = c.crit + cg.crit;    // cell-cell criterion, as in dual_walk()
+      const double reach = c.crit + rg;       // particle-cell criterion, as in walk_group()
+      if (d2 > far * far) {
+        lidx.push_back(n);
+        n = c.next;
+      } else if (d2 > reach * reach) {
+        if (c.count <= small)
+          push_particles(c);
+        else
+          cidx.push_back(n);
+        n = c.next;
+      } else if (c.leaf) {
+        push_particles(c);
+        n = c.next;
+      } else {
+        ++n;
+      }
+    }
+  }
+}
+
+/* ----------------------------------------------------------------------
+   mode fmm: dual walk, cell-cell interactions into local expansions of the target cells,
+   expansions shifted down the tree (L2L), then per group its own walk and the field of its
+   particles: local expansion (L2P) + particle-cell + particle-particle terms
+------------------------------------------------------------------------- */
+
+namespace {
+// stable grouping of (key, value) pairs by key in [0, nkey): start[k]..start[k+1] index values
+void bucket_pairs(const std::vector<int> &pairs, int nkey, std::vector<int> &start,
+                  std::vector<int> &values)
+{
+  const size_t np = pairs.size() / 2;
+  start.assign(nkey + 1, 0);
+  for (size_t i = 0; i < np; ++i) ++start[pairs[2 * i] + 1];
+  for (int k = 0; k < nkey; ++k) start[k + 1] += start[k];
+  values.resize(np);
+  std::vector<int> pos(start.begin(), start.end() - 1);
+  for (size_t i = 0; i < np; ++i) values[pos[pairs[2 * i]]++] = pairs[2 * i + 1];
+}
+}    // namespace
+
+template <int ORDER> void FixGravityTree::eval_fmm(double &npp, double &npc, double &ncc)
+{
+  constexpr int P = taylor::expansion_order(ORDER);
+  constexpr int NC = taylor::ncoef(P);
+  const int ncell = static_cast<int>(cells.size());
+  const int ng = static_cast<int>(groups.size());
+
+  ownprefix.assign(ntotal + 1, 0);
+  for (int j = 0; j < ntotal; ++j) ownprefix[j + 1] = ownprefix[j] + (owned[j] >= 0 ? 1 : 0);
+
+  m2l_pairs.clear();
+  deferred.clear();
+  if (owns_any(cells[0])) dual_walk(0, 0);
+
+  // cell-cell interactions and shifts above the groups, parents before children
+  std::vector<int> start, srcs;
+  bucket_pairs(m2l_pairs, ncell, start, srcs);
+  local.assign((size_t) NC * ncell, 0.0);
+  const double *rows[CSTRIDE];
+  auto pack = [this, &rows](const int *idx, int n) {
+    lsoa.resize((size_t) CSTRIDE * n);
+    for (int l = 0; l < n; ++l) {
+      const double *src = &mpole[(size_t) CSTRIDE * idx[l]];
+      for (int r = 0; r < CSTRIDE; ++r) lsoa[(size_t) r * n + l] = src[r];
+    }
+    for (int r = 0; r < CSTRIDE; ++r) rows[r] = lsoa.data() + (size_t) r * n;
+  };
+  for (int t = 0; t < ncell;) {
+    const Cell &c = cells[t];
+    if (c.group >= 0 || !owns_any(c)) {
+      t = c.next;
+      continue;
+    }
+    double *C = &local[(size_t) NC * t];
+    const int n = start[t + 1] - start[t];
+    if (n > 0) {
+      pack(&srcs[start[t]], n);
+      taylor::m2l_list<ORDER>(rows, n, c.com, C, use_simd);
+      ncc += n;
+    }
+    if (c.parent >= 0) {
+      const Cell &p = cells[c.parent];
+      const double s[3] = {c.com[0] - p.com[0], c.com[1] - p.com[1], c.com[2] - p.com[2]};
+      taylor::l2l<P>(&local[(size_t) NC * c.parent], s, C);
+    }
+    ++t;
+  }
+
+  // the groups: their own walk, then their particles
+  bucket_pairs(deferred, ng, start, srcs);
+  for (int g = 0; g < ng; ++g) {
+    if (start[g + 1] == start[g]) continue;    // no atom of this rank in the group
+    const int gc = groups[g];
+    const Cell &c = cells[gc];
+    double *C = &local[(size_t) NC * gc];
+    if (c.parent >= 0) {
+      const Cell &p = cells[c.parent];
+      const double s[3] = {c.com[0] - p.com[0], c.com[1] - p.com[1], c.com[2] - p.com[2]};
+      taylor::l2l<P>(&local[(size_t) NC * c.parent], s, C);
+    }
+    walk_group_fmm(g, &srcs[start[g]], start[g + 1] - start[g]);
+    const int n = static_cast<int>(lidx.size());
+    if (n > 0) {
+      pack(lidx.data(), n);
+      taylor::m2l_list<ORDER>(rows, n, c.com, C, use_simd);
+      ncc += n;
+    }
+    eval_targets<ORDER>(c.first, c.count, npp, npc, C, c.com);
   }
 }
 
@@ -887,7 +1436,7 @@ void FixGravityTree::evaluate()
 {
   const double t0 = MPI_Wtime();
   gather();
-  if (mode == TREE) build_tree();
+  if (mode != DIRECT) build_tree();
 
   // tree order -> index into my list of group atoms (or -1)
   const int lo = displs[comm->me], hi = lo + counts[comm->me];
@@ -907,8 +1456,16 @@ void FixGravityTree::evaluate()
     tz[j] = gx[3 * j + 2];
   }
 
-  double npp = 0.0, npc = 0.0;
-  if (mode == TREE) {
+  double npp = 0.0, npc = 0.0, ncc = 0.0;
+  if (mode == FMM) {
+    compute_moments();
+    if (order == 3)
+      eval_fmm<3>(npp, npc, ncc);
+    else if (order == 2)
+      eval_fmm<2>(npp, npc, ncc);
+    else
+      eval_fmm<0>(npp, npc, ncc);
+  } else if (mode == TREE) {
     compute_moments();
     const int ng = static_cast<int>(groups.size());
     for (int g = 0; g < ng; ++g) {
@@ -940,12 +1497,13 @@ void FixGravityTree::evaluate()
   }
   const double tlocal = MPI_Wtime() - t0;
 
-  double in[4] = {elocal, npp, npc, tlocal}, out[4];
-  MPI_Allreduce(in, out, 4, MPI_DOUBLE, MPI_SUM, world);
+  double in[5] = {elocal, npp, npc, tlocal, ncc}, out[5];
+  MPI_Allreduce(in, out, 5, MPI_DOUBLE, MPI_SUM, world);
   energy = out[0];
   const double nn = ntotal > 0 ? (double) ntotal : 1.0;
   inter_pp = out[1] / nn;
   inter_pc = out[2] / nn;
+  inter_cc = out[4] / nn;
   time_last = out[3] / comm->nprocs;    // mean over ranks
   time_total += time_last;
   nevals += 1.0;
@@ -1086,6 +1644,8 @@ double FixGravityTree::compute_vector(int n)
       return inter_pc;
     case 9:
       return (double) ntotal;
+    case 10:
+      return inter_cc;
     default:
       return 0.0;
   }

@@ -2,7 +2,8 @@
    USER-RUBBLE: fix gravity/tree
 
    Newtonian self-gravity of the particles of a group in an open (non-periodic) box, with a
-   Barnes-Hut octree (monopole or quadrupole cells about their centre of mass) or by direct
+   Barnes-Hut octree (monopole, quadrupole or octupole cells about their centre of mass), with
+   cell-cell interactions and local Taylor expansions on the same tree (mode fmm), or by direct
    summation. Every MPI rank all-gathers positions and masses of the group, builds the same global
    tree from particles ordered by atom ID, and evaluates the field on its own atoms, so the result
    does not depend on the number of ranks. See docs/fix_gravity_tree.md.
@@ -36,9 +37,12 @@ class FixGravityTree : public Fix {
   struct Cell {
     double com[3];     // centre of mass
     double crit;       // acceptance radius: a target sphere must lie beyond crit (+ its radius)
+    double rmax;       // b_max: largest distance of one of its particles from com
     int next;          // index of the next cell after this cell's subtree (threaded depth-first)
     int first, count;  // particles [first, first+count) in tree order
     int leaf;          // 1 if the cell is not subdivided
+    int parent;        // enclosing cell (-1 for the root)
+    int group;         // index in groups if the cell is a group, else -1
   };
   struct Moments {
     double mass;
@@ -48,12 +52,12 @@ class FixGravityTree : public Fix {
   };
 
  private:
-  enum { TREE, DIRECT };
+  enum { TREE, DIRECT, FMM };
 
   double gconst;      // gravitational constant G
   double theta;       // opening angle
   int order;          // 0 = monopole, 2 = quadrupole, 3 = octupole
-  int mode;           // TREE or DIRECT
+  int mode;           // TREE, DIRECT or FMM
   int refresh_every;  // recompute the field every k steps, reuse it in between
   double soft;        // Plummer softening length; < 0 means "automatic" (see init())
   double eps2;        // softening length squared used in the kernels
@@ -86,6 +90,14 @@ class FixGravityTree : public Fix {
   std::vector<double> psoa;     // particle sources of the current group: x, y, z, m rows
   std::vector<double> tx, ty, tz;  // positions in tree order, structure of arrays
 
+  // ---- mode fmm: cell-cell interactions (M2L) and local expansions ----
+  std::vector<int> ownprefix;   // number of my particles before each tree-order position
+  std::vector<int> m2l_pairs;   // (target, source) cells above the groups, as found by the walk
+  std::vector<int> deferred;    // (group, source cell) pairs left to the walk of each group
+  std::vector<int> lidx;        // cells whose expansions the current group takes in (M2L)
+  std::vector<double> local;    // local expansion of every target cell about its com
+  std::vector<double> lsoa;     // the M2L sources of one target as CSTRIDE rows
+
   // ---- stored field for reuse between refreshes (only when refresh_every > 1) ----
   bool field_valid;
   bigint last_refresh;                  // step of the last evaluation
@@ -103,17 +115,27 @@ class FixGravityTree : public Fix {
   double time_last, time_total;         // wall time of the last evaluation, cumulative
   double nevals;
   double inter_pp, inter_pc;            // mean particle-particle / particle-cell interactions
+  double inter_cc;                      // cell-cell interactions (M2L) per particle
   double treedepth_out, ncells_out;
 
   void evaluate();
   void gather();
   void find_mine();
   void build_tree();
-  int build_cell(int first, int count, const double centre[3], double half, int lvl,
+  int build_cell(int first, int count, const double centre[3], double half, int lvl, int parent,
                  bool in_group, std::vector<int> &scratch, const std::vector<double> &sx);
   void compute_moments();
   void walk_group(int g);
-  template <int ORDER> void eval_targets(int first, int count, double &npp, double &npc);
+  template <int ORDER>
+  void eval_targets(int first, int count, double &npp, double &npc,
+                    const double *expansion = nullptr, const double *centre = nullptr);
+  template <int ORDER> void eval_fmm(double &npp, double &npc, double &ncc);
+  void dual_walk(int t, int s);
+  void walk_group_fmm(int g, const int *src, int nsrc);
+  bool owns_any(const Cell &c) const
+  {
+    return ownprefix[c.first + c.count] > ownprefix[c.first];
+  }
   void eval_direct(double &npp);
   void store_field();
   bool reuse_field();

@@ -44,8 +44,12 @@ constexpr int SMALL_CELL_OCTUPOLE = 4;
 // Default leaf and group sizes of mode tree (and direct) and of mode fmm.
 constexpr int TREE_LEAF = 8, TREE_NGROUP = 32;
 constexpr int FMM_LEAF = 16, FMM_NGROUP = 64;
+// Mode fmm: groups of fewer particles evaluate far cells per particle instead of by M2L.
+constexpr int FMM_MIN_GROUP = 5;
 // Values per cell in the interaction list: com (3), mass, quadrupole (6), octupole (10).
 constexpr int CSTRIDE = 20;
+// Lanes of the AVX2 kernels (interaction lists are padded to a multiple of it).
+constexpr int SIMD_WIDTH = 4;
 
 inline double sq(double a)
 {
@@ -506,12 +510,13 @@ struct Lane4 {
 };
 #endif
 
-// Adds to C the local expansion about z of the cells [lo, hi) of an interaction list (rows as in
-// pc_scalar), one source cell per lane; returns where it stopped (a multiple of the lane width).
-template <int MORDER, class L>
+// Adds to C the expansion of order P about z of the sources [lo, hi) of an interaction list
+// (rows as in pc_scalar: cells with moments of order MORDER, or with MORDER = 0 particles, of
+// which only the rows x, y, z, m are read), one source per lane; returns where it stopped (a
+// multiple of the lane width).
+template <int P, int MORDER, class L>
 int m2l_lanes(const double *const *c, int lo, int hi, const double *z, double *C)
 {
-  constexpr int P = expansion_order(MORDER);
   using T = Tables<P>;
   using V = typename L::V;
   constexpr int NC = T::NC;
@@ -548,16 +553,16 @@ int m2l_lanes(const double *const *c, int lo, int hi, const double *z, double *C
   return l;
 }
 
-template <int MORDER>
+template <int P, int MORDER>
 void m2l_list(const double *const *c, int n, const double *z, double *C, bool simd)
 {
   int l = 0;
 #ifdef RUBBLE_GRAVITY_VEC4
-  if (simd) l = m2l_lanes<MORDER, Lane4>(c, 0, n, z, C);
+  if (simd) l = m2l_lanes<P, MORDER, Lane4>(c, 0, n, z, C);
 #else
   (void) simd;
 #endif
-  if (l < n) m2l_lanes<MORDER, Lane1>(c, l, n, z, C);
+  if (l < n) m2l_lanes<P, MORDER, Lane1>(c, l, n, z, C);
 }
 
 // out += the expansion C shifted by s (the new centre minus the old)
@@ -873,10 +878,26 @@ void FixGravityTree::gather()
   MPI_Allgatherv(sendbuf.data(), 5 * n, MPI_DOUBLE, recv.data(), c5.data(), d5.data(),
                  MPI_DOUBLE, world);
 
+  // Order by atom ID. IDs are usually dense (1..N), and then a placement by ID is O(N); sparse
+  // IDs fall back to a sort. Either way the order is the same on every rank.
   gsrc.resize(ntotal);
-  std::iota(gsrc.begin(), gsrc.end(), 0);
-  std::sort(gsrc.begin(), gsrc.end(),
-            [&recv](int a, int b) { return recv[5 * (size_t) a + 4] < recv[5 * (size_t) b + 4]; });
+  double tmin = std::numeric_limits<double>::max(), tmax = -tmin;
+  for (int g = 0; g < ntotal; ++g) {
+    tmin = std::min(tmin, recv[5 * (size_t) g + 4]);
+    tmax = std::max(tmax, recv[5 * (size_t) g + 4]);
+  }
+  if (ntotal > 0 && tmax - tmin < 4.0 * ntotal) {
+    std::vector<int> slot((size_t) (tmax - tmin) + 1, -1);
+    for (int g = 0; g < ntotal; ++g) slot[(size_t) (recv[5 * (size_t) g + 4] - tmin)] = g;
+    int s = 0;
+    for (const int g : slot)
+      if (g >= 0) gsrc[s++] = g;
+  } else {
+    std::iota(gsrc.begin(), gsrc.end(), 0);
+    std::sort(gsrc.begin(), gsrc.end(), [&recv](int a, int b) {
+      return recv[5 * (size_t) a + 4] < recv[5 * (size_t) b + 4];
+    });
+  }
   stag.resize(ntotal);
   gx.resize(3 * (size_t) ntotal);
   gm.resize(ntotal);
@@ -922,6 +943,7 @@ void FixGravityTree::build_tree()
     half = std::max(half, 0.5 * (hi[d] - lo[d]));
   }
   if (!(half > 0.0)) half = 1.0;
+  for (int d = 0; d < 3; ++d) pad_pos[d] = centre[d] + 1.0e6 * half;
 
   const std::vector<double> sx(gx);    // positions in sorted order, indexed through tperm
   std::vector<int> scratch(ntotal);
@@ -1161,6 +1183,23 @@ void FixGravityTree::walk_group(int g)
 }
 
 /* ----------------------------------------------------------------------
+   Interaction lists are padded to whole vectors of the SIMD kernels with massless sources at
+   pad_pos, far outside the tree: they add exactly zero (every power of 1/r the kernels form
+   stays a normal number there) and spare the scalar remainder loops.
+------------------------------------------------------------------------- */
+
+int FixGravityTree::padded(int n) const
+{
+  return use_simd ? (n + SIMD_WIDTH - 1) / SIMD_WIDTH * SIMD_WIDTH : n;
+}
+
+void FixGravityTree::pad_rows(double *soa, int nrows, int n, int np) const
+{
+  for (int r = 0; r < nrows; ++r)
+    for (int l = n; l < np; ++l) soa[(size_t) r * np + l] = r < 3 ? pad_pos[r] : 0.0;
+}
+
+/* ----------------------------------------------------------------------
    field on my particles in [first, first+count) (tree order) from the current lists
 ------------------------------------------------------------------------- */
 
@@ -1174,16 +1213,19 @@ void FixGravityTree::eval_targets(int first, int count, double &npp, double &npc
   int np = 0;
   for (int r = 0; r < nr; ++r) np += prange[2 * r + 1];
 
-  // the accepted cells of this group as a structure of arrays (rows of CSTRIDE)
+  // the accepted cells of this group as a structure of arrays (rows of CSTRIDE), padded to
+  // whole vectors (see pad_rows)
   const double *rows[CSTRIDE];
+  const int ncp = nc > 0 ? padded(nc) : 0;
   if (nc > 0) {
-    csoa.resize((size_t) CSTRIDE * nc);
+    csoa.resize((size_t) CSTRIDE * ncp);
     for (int l = 0; l < nc; ++l) {
       const double *src = &mpole[(size_t) CSTRIDE * cidx[l]];
-      for (int r = 0; r < CSTRIDE; ++r) csoa[(size_t) r * nc + l] = src[r];
+      for (int r = 0; r < CSTRIDE; ++r) csoa[(size_t) r * ncp + l] = src[r];
     }
+    pad_rows(csoa.data(), CSTRIDE, nc, ncp);
   }
-  for (int r = 0; r < CSTRIDE; ++r) rows[r] = csoa.data() + (size_t) r * nc;
+  for (int r = 0; r < CSTRIDE; ++r) rows[r] = csoa.data() + (size_t) r * ncp;
 
   // the particle sources as one contiguous list (one long vector loop instead of many short
   // ones); direct mode has a single range and uses the tree-order arrays in place
@@ -1193,8 +1235,9 @@ void FixGravityTree::eval_targets(int first, int count, double &npp, double &npc
     plo = prange[0];
     phi_ = prange[0] + prange[1];
   } else if (nr > 1) {
-    psoa.resize(4 * (size_t) np);
-    double *PX = psoa.data(), *PY = PX + np, *PZ = PY + np, *PM = PZ + np;
+    const int npp_ = padded(np);
+    psoa.resize(4 * (size_t) npp_);
+    double *PX = psoa.data(), *PY = PX + npp_, *PZ = PY + npp_, *PM = PZ + npp_;
     int n = 0;
     for (int r = 0; r < nr; ++r)
       for (int l = prange[2 * r]; l < prange[2 * r] + prange[2 * r + 1]; ++l, ++n) {
@@ -1203,11 +1246,12 @@ void FixGravityTree::eval_targets(int first, int count, double &npp, double &npc
         PZ[n] = tz[l];
         PM[n] = gm[l];
       }
+    pad_rows(psoa.data(), 4, np, npp_);
     X = PX;
     Y = PY;
     Z = PZ;
     M = PM;
-    phi_ = np;
+    phi_ = npp_;
   }
   for (int j = first; j < first + count; ++j) {
     const int k = owned[j];
@@ -1217,12 +1261,12 @@ void FixGravityTree::eval_targets(int first, int count, double &npp, double &npc
 #ifdef RUBBLE_GRAVITY_AVX2
     if (use_simd) {
       pp_avx2(X, Y, Z, M, plo, phi_, xi, yi, zi, eps2, fl);
-      if (nc > 0) pc_avx2<ORDER>(rows, 0, nc, xi, yi, zi, fl);
+      if (nc > 0) pc_avx2<ORDER>(rows, 0, ncp, xi, yi, zi, fl);
     } else
 #endif
     {
       pp_scalar(X, Y, Z, M, plo, phi_, xi, yi, zi, eps2, fl);
-      if (nc > 0) pc_scalar<ORDER>(rows, 0, nc, xi, yi, zi, fl);
+      if (nc > 0) pc_scalar<ORDER>(rows, 0, ncp, xi, yi, zi, fl);
     }
     if (expansion) {
       const double b[3] = {xi - centre[0], yi - centre[1], zi - centre[2]};
@@ -1286,7 +1330,11 @@ void FixGravityTree::walk_group_fmm(int g, const int *src, int nsrc)
   cidx.clear();
   lidx.clear();
   const Cell &cg = cells[groups[g]];
-  const double rg = cg.rmax;
+  const double *gb = &gcentre[4 * g];    // the group's bounding sphere
+  const double rb = gb[3];
+  // one cell-cell term and the expansion of the group cost about as much as FMM_MIN_GROUP
+  // particle-cell terms, so small groups take far cells particle by particle
+  const bool use_m2l = cg.count >= FMM_MIN_GROUP;
   const int small = order == 3   ? SMALL_CELL_OCTUPOLE
       : order == 2                 ? SMALL_CELL_QUADRUPOLE
                                    : SMALL_CELL_MONOPOLE;
@@ -1308,11 +1356,12 @@ void FixGravityTree::walk_group_fmm(int g, const int *src, int nsrc)
       const double d2 =
           sq(c.com[0] - cg.com[0]) + sq(c.com[1] - cg.com[1]) + sq(c.com[2] - cg.com[2]);
       const double far = c.crit + cg.crit;    // cell-cell criterion, as in dual_walk()
-      const double reach = c.crit + rg;       // particle-cell criterion, as in walk_group()
-      if (d2 > far * far) {
+      const double reach = c.crit + rb;       // particle-cell criterion, as in walk_group()
+      const double db2 = sq(c.com[0] - gb[0]) + sq(c.com[1] - gb[1]) + sq(c.com[2] - gb[2]);
+      if (use_m2l && d2 > far * far) {
         lidx.push_back(n);
         n = c.next;
-      } else if (d2 > reach * reach) {
+      } else if (db2 > reach * reach) {
         if (c.count <= small)
           push_particles(c);
         else
@@ -1368,13 +1417,17 @@ template <int ORDER> void FixGravityTree::eval_fmm(double &npp, double &npc, dou
   bucket_pairs(m2l_pairs, ncell, start, srcs);
   local.assign((size_t) NC * ncell, 0.0);
   const double *rows[CSTRIDE];
+  // returns the padded length
   auto pack = [this, &rows](const int *idx, int n) {
-    lsoa.resize((size_t) CSTRIDE * n);
+    const int np = padded(n);
+    lsoa.resize((size_t) CSTRIDE * np);
     for (int l = 0; l < n; ++l) {
       const double *src = &mpole[(size_t) CSTRIDE * idx[l]];
-      for (int r = 0; r < CSTRIDE; ++r) lsoa[(size_t) r * n + l] = src[r];
+      for (int r = 0; r < CSTRIDE; ++r) lsoa[(size_t) r * np + l] = src[r];
     }
-    for (int r = 0; r < CSTRIDE; ++r) rows[r] = lsoa.data() + (size_t) r * n;
+    pad_rows(lsoa.data(), CSTRIDE, n, np);
+    for (int r = 0; r < CSTRIDE; ++r) rows[r] = lsoa.data() + (size_t) r * np;
+    return np;
   };
   for (int t = 0; t < ncell;) {
     const Cell &c = cells[t];
@@ -1385,8 +1438,8 @@ template <int ORDER> void FixGravityTree::eval_fmm(double &npp, double &npc, dou
     double *C = &local[(size_t) NC * t];
     const int n = start[t + 1] - start[t];
     if (n > 0) {
-      pack(&srcs[start[t]], n);
-      taylor::m2l_list<ORDER>(rows, n, c.com, C, use_simd);
+      const int np = pack(&srcs[start[t]], n);
+      taylor::m2l_list<P, ORDER>(rows, np, c.com, C, use_simd);
       ncc += n;
     }
     if (c.parent >= 0) {
@@ -1412,8 +1465,8 @@ template <int ORDER> void FixGravityTree::eval_fmm(double &npp, double &npc, dou
     walk_group_fmm(g, &srcs[start[g]], start[g + 1] - start[g]);
     const int n = static_cast<int>(lidx.size());
     if (n > 0) {
-      pack(lidx.data(), n);
-      taylor::m2l_list<ORDER>(rows, n, c.com, C, use_simd);
+      const int np = pack(lidx.data(), n);
+      taylor::m2l_list<P, ORDER>(rows, np, c.com, C, use_simd);
       ncc += n;
     }
     eval_targets<ORDER>(c.first, c.count, npp, npc, C, c.com);

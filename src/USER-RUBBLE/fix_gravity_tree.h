@@ -89,6 +89,7 @@ class FixGravityTree : public Fix {
   std::vector<double> csoa;     // accepted cells of the current group, as CSTRIDE rows
   std::vector<double> psoa;     // particle sources of the current group: x, y, z, m rows
   std::vector<double> tx, ty, tz;  // positions in tree order, structure of arrays
+  double pad_pos[3];            // where the massless padding sources of the lists sit
 
   // ---- mode fmm: cell-cell interactions (M2L) and local expansions ----
   std::vector<int> ownprefix;   // number of my particles before each tree-order position
@@ -126,6 +127,8 @@ class FixGravityTree : public Fix {
                  bool in_group, std::vector<int> &scratch, const std::vector<double> &sx);
   void compute_moments();
   void walk_group(int g);
+  int padded(int n) const;
+  void pad_rows(double *soa, int nrows, int n, int np) const;
   template <int ORDER>
   void eval_targets(int first, int count, double &npp, double &npc,
                     const double *expansion = nullptr, const double *centre = nullptr);

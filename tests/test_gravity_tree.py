@@ -50,7 +50,7 @@ def _gravity(lmp, args, nrun=0):
     lmp.command(f"run {nrun}")
     f = _by_id(lmp, "f")
     scalar = lmp.extract_fix("grav", 0, 0)
-    vec = [lmp.extract_fix("grav", 0, 1, i) for i in range(10)]
+    vec = [lmp.extract_fix("grav", 0, 1, i) for i in range(11)]
     lmp.command("unfix grav")
     return f, scalar, vec
 
@@ -112,8 +112,61 @@ def test_ball_of_10000_rms_error_below_1e3_at_default_settings(lmp):
     assert np.sqrt(np.mean(_relerr(f3, fref) ** 2)) < 0.5 * rms
 
 
+# 2b ------------------------------------------------------------------------------------------
+def test_fmm_against_numpy_sum_exact_at_theta0_and_converging_with_order_and_theta(lmp):
+    """mode fmm (cell-cell interactions into local Taylor expansions) against a numpy sum.
+
+    Small leaves and groups (4 and 16) make a 400-particle ball use cell-cell interactions at
+    several levels of the tree, so the expansions, their shifts down the tree and their
+    evaluation are all exercised against the exact sum.
+    """
+    n = 400
+    _scene(lmp, n, polydisperse=True)
+    x = _by_id(lmp, "x")
+    m = _by_id(lmp, "rmass")
+    fref, peref = _numpy_direct(x, m)
+    small = "leaf 4 ngroup 16"
+    for args in (f"mode fmm theta 0 {small}", f"mode fmm theta 0 {small} simd no"):
+        f, pe, vec = _gravity(lmp, args)
+        assert _relerr(f, fref).max() < 1e-12, args
+        assert pe == pytest.approx(peref, rel=1e-12), args
+        assert vec[10] == 0.0 and vec[6] == pytest.approx(n)    # theta 0: no expansions at all
+
+    rms = {}
+    for th, order in ((0.5, 3), (0.3, 3), (0.5, 2), (0.5, 0)):
+        f, pe, vec = _gravity(lmp, f"mode fmm theta {th} order {order} {small}")
+        e = _relerr(f, fref)
+        rms[th, order] = np.sqrt(np.mean(e**2))
+        assert vec[10] > 1.0, "cell-cell interactions must be used"
+        assert vec[6] < 0.8 * n    # fewer particle terms than the direct sum
+        if (th, order) == (0.3, 3):
+            assert rms[th, order] < 3e-4 and e.max() < 3e-3
+            assert pe == pytest.approx(peref, rel=1e-5)
+    # each order and a smaller angle make the field more exact
+    assert rms[0.3, 3] < 0.25 * rms[0.5, 3]
+    assert rms[0.5, 3] < 0.5 * rms[0.5, 2] and rms[0.5, 2] < 0.5 * rms[0.5, 0]
+    # the AVX2 and the portable kernels agree to rounding
+    fa, pa, _ = _gravity(lmp, f"mode fmm {small}")
+    fb, pb, _ = _gravity(lmp, f"mode fmm {small} simd no")
+    assert np.abs(fa - fb).max() <= 1e-12 * np.abs(fref).max()
+    assert pa == pytest.approx(pb, rel=1e-12)
+
+
+def test_fmm_ball_of_10000_rms_error_below_1e3_at_default_settings(lmp):
+    n = 10000
+    _scene(lmp, n)
+    fref, _, vd = _gravity(lmp, "mode direct")
+    f, _, vf = _gravity(lmp, "mode fmm")    # default theta 0.5, order 3, leaf 16, ngroup 64
+    e = _relerr(f, fref)
+    rms = np.sqrt(np.mean(e**2))
+    assert rms < 1e-3, f"RMS relative force error {rms:.3g} of mode fmm"
+    assert vf[10] > 1.0 and vf[6] < 0.1 * n
+    assert vf[1] < vd[1]
+
+
 # 3 -------------------------------------------------------------------------------------------
-def test_field_inside_uniform_ball_grows_linearly_with_radius(lmp):
+@pytest.mark.parametrize("mode", ["tree", "fmm"])
+def test_field_inside_uniform_ball_grows_linearly_with_radius(lmp, mode):
     """Inside a uniform ball a = -(4 pi / 3) G rho r (shell theorem).
 
     The ball is cut from an fcc lattice (spacing 20 m, radius 200 m, ~4,200 particles): the
@@ -140,7 +193,7 @@ def test_field_inside_uniform_ball_grows_linearly_with_radius(lmp):
     """)
     x = _by_id(lmp, "x")
     m = _by_id(lmp, "rmass")
-    f, _, _ = _gravity(lmp, "theta 0.4")
+    f, _, _ = _gravity(lmp, f"mode {mode} theta 0.4")
     rho = m[0] / (a0**3 / 4.0)    # fcc: 4 sites per cubic cell
     r = np.linalg.norm(x, axis=1)
     inner = (r > 0.1 * big_r) & (r < 0.8 * big_r)
@@ -219,7 +272,7 @@ neigh_modify every 1 delay 0 check yes
 velocity all create 1.0 99 dist gaussian
 variable vs atom 2.0*(sin(1.7*id)+0.5*x/500)
 velocity all set v_vs v_vs v_vs
-fix grav all gravity/tree theta 0.6 every ${k}
+fix grav all gravity/tree mode ${mode} theta 0.6 every ${k}
 fix move all nve/sphere
 timestep 1.0
 dump d all custom 10 forces.dump id x y z fx fy fz
@@ -259,14 +312,14 @@ def _read_dump(path):
     return frames
 
 
-@pytest.mark.parametrize("k", [1, 3])
-def test_one_and_two_ranks_give_the_same_forces(tmp_path, k):
+@pytest.mark.parametrize("mode,k", [("tree", 1), ("tree", 3), ("fmm", 1), ("fmm", 3)])
+def test_one_and_two_ranks_give_the_same_forces(tmp_path, mode, k):
     frames = {}
     for np_ in (1, 2):
         d = tmp_path / f"np{np_}"
         d.mkdir()
         _write_ball_data(d / "ball.data", 3000, 4321)
-        run_lammps(MPI_DECK, d, nprocs=np_, variables={"k": k})
+        run_lammps(MPI_DECK, d, nprocs=np_, variables={"k": k, "mode": mode})
         frames[np_] = _read_dump(d / "forces.dump")
     assert len(frames[1]) == len(frames[2]) == 3
     for a, b in zip(frames[1], frames[2]):
@@ -291,7 +344,7 @@ create_atoms 1 random 500 777 ball
 set group all diameter 10 density 3000
 pair_style zero 20
 pair_coeff * *
-fix grav all gravity/tree every 4 G 6.674e-7
+fix grav all gravity/tree mode ${mode} every 4 G 6.674e-7
 fix move all nve/sphere
 timestep 1.0
 run 6
@@ -304,16 +357,17 @@ RESTART_B = """
 read_restart mid.restart
 pair_style zero 20
 pair_coeff * *
-fix grav all gravity/tree every 4 G 6.674e-7
+fix grav all gravity/tree mode ${mode} every 4 G 6.674e-7
 fix move all nve/sphere
 run 6
 write_dump all custom end2.dump id x y z fx fy fz modify sort id format float %.17g
 """
 
 
-def test_restart_continues_the_refresh_schedule_exactly(tmp_path):
-    run_lammps(RESTART_A, tmp_path, name="in.a")
-    run_lammps(RESTART_B, tmp_path, name="in.b")
+@pytest.mark.parametrize("mode", ["tree", "fmm"])
+def test_restart_continues_the_refresh_schedule_exactly(tmp_path, mode):
+    run_lammps(RESTART_A, tmp_path, name="in.a", variables={"mode": mode})
+    run_lammps(RESTART_B, tmp_path, name="in.b", variables={"mode": mode})
     a = _read_dump(tmp_path / "end.dump")[0]
     b = _read_dump(tmp_path / "end2.dump")[0]
     assert np.array_equal(a, b)
@@ -328,7 +382,8 @@ BAD = [
     ("boundary f f f", "fix grav all gravity/tree G 0", "G must be > 0"),
     ("boundary f f f", "fix grav all gravity/tree order 5", "order must be"),
     ("boundary f f f", "fix grav all gravity/tree theta", "'theta' needs a value"),
-    ("boundary f f f", "fix grav all gravity/tree mode fast", "mode must be"),
+    ("boundary f f f", "fix grav all gravity/tree mode fast", "mode must be 'tree', 'fmm' or"),
+    ("boundary f f f", "fix grav all gravity/tree mode fmm leaf 0", "leaf must be in [1, 1024]"),
     ("boundary f f f", "fix grav all gravity/tree tehta 0.5", "unknown keyword 'tehta'"),
 ]
 

@@ -1,6 +1,7 @@
 /* ----------------------------------------------------------------------
-   USER-RUBBLE: fix gravity/tree (Barnes-Hut self-gravity). See fix_gravity_tree.h and
-   docs/fix_gravity_tree.md for the method, its accuracy and its limits.
+   USER-RUBBLE: fix gravity/tree (Barnes-Hut self-gravity, and cell-cell interactions with local
+   Taylor expansions in mode fmm). See fix_gravity_tree.h and docs/fix_gravity_tree.md for the
+   method, its accuracy and its limits.
 ------------------------------------------------------------------------- */
 
 #include "fix_gravity_tree.h"
@@ -268,7 +269,8 @@ __attribute__((target("avx2,fma"))) void pc_avx2(const double *const *c, int lo,
 // This is the Taylor series of 1/|R + b - a| truncated at total order P in (a, b), so the error
 // of the field falls as ((|a| + |b|) / |R|)^P. P = 4 with the octupole is the field of the
 // particle-cell kernel of order 3 plus the variation across the target to the same order.
-//   D_alpha = sum_j [prod_d alpha_d! / (2^j_d j_d! (alpha_d - 2 j_d)!)] R^(alpha-2j) g_(|alpha|-|j|)
+//   D_alpha = sum_j c_j R^(alpha-2j) g_(|alpha|-|j|),  c_j = prod_d alpha_d! / (2^j_d j_d!
+//   (alpha_d - 2 j_d)!),
 // with g_k = (-1)^k (2k-1)!! / |R|^(2k+1) (each j_d pairs two x_d derivatives into a Kronecker
 // delta). Shifting an expansion by s (L2L) is C'_beta = sum_gamma C_(beta+gamma) s^gamma / gamma!
 // and the field at b (L2P) is a_d = -sum_gamma C_(gamma+e_d) b^gamma / gamma!.
@@ -362,7 +364,7 @@ template <int P> constexpr std::array<DTerm, count_dterms<P>()> make_dterms()
           double coef = 1.0;
           for (int d = 0; d < 3; ++d)
             coef *= factorial(m.e[d]) /
-                (factorial(j[d]) * factorial(m.e[d] - 2 * j[d]) * double(1 << j[d]));
+                    (factorial(j[d]) * factorial(m.e[d] - 2 * j[d]) * double(1 << j[d]));
           t[n++] = {i, index(m.e[0] - 2 * jx, m.e[1] - 2 * jy, m.e[2] - 2 * jz),
                     order(m) - jx - jy - jz, coef};
         }
@@ -406,7 +408,7 @@ template <int P, int MORDER> constexpr std::array<Term, count_m2l<P, MORDER>()> 
     const int ka = order(a);
     if (!used_moment(ka, MORDER)) continue;
     const double scale = ka == 2 ? 1.0 / 3.0 : 1.0;    // Mhat = Q / 3
-    const double sign = (ka % 2) ? 1.0 : -1.0;          // -(-1)^|alpha|
+    const double sign = (ka % 2) ? 1.0 : -1.0;         // -(-1)^|alpha|
     for (int ib = 0; ib < ncoef(P); ++ib) {
       const MultiIndex b = mi[ib];
       if (ka + order(b) > P) continue;
@@ -541,7 +543,8 @@ int m2l_lanes(const double *const *c, int lo, int hi, const double *z, double *C
     for (int i = 0; i < NC; ++i) d[i] = L::set1(0.0);
 #pragma GCC unroll 256
     for (int t = 0; t < (int) T::dterms.size(); ++t)
-      d[T::dterms[t].out] += mono[T::dterms[t].mono] * (L::set1(T::dterms[t].coef) * g[T::dterms[t].g]);
+      d[T::dterms[t].out] +=
+          mono[T::dterms[t].mono] * (L::set1(T::dterms[t].coef) * g[T::dterms[t].g]);
     V src[20];
 #pragma GCC unroll 20
     for (int k = 3; k < 20; ++k)
@@ -604,10 +607,9 @@ template <int P> void l2p(const double *C, const double *b, Field &f)
 FixGravityTree::FixGravityTree(LAMMPS *lmp, int narg, char **arg) :
     Fix(lmp, narg, arg), gconst(6.674e-11), theta(0.5), order(3), mode(TREE), refresh_every(1),
     soft(-1.0), eps2(0.0), use_simd(true), leafsize(-1), groupsize(-1), ntotal(0), depth(0),
-    field_valid(false),
-    last_refresh(-1), energy(0.0), energy_corr_local(0.0), energy_corr_step(-1),
-    energy_step(-1), energy_now(0.0), time_last(0.0), time_total(0.0), nevals(0.0),
-    inter_pp(0.0), inter_pc(0.0), inter_cc(0.0), treedepth_out(0.0), ncells_out(0.0)
+    field_valid(false), last_refresh(-1), energy(0.0), energy_corr_local(0.0), energy_corr_step(-1),
+    energy_step(-1), energy_now(0.0), time_last(0.0), time_total(0.0), nevals(0.0), inter_pp(0.0),
+    inter_pc(0.0), inter_cc(0.0), treedepth_out(0.0), ncells_out(0.0)
 {
   com_all[0] = com_all[1] = com_all[2] = 0.0;
 
@@ -615,7 +617,8 @@ FixGravityTree::FixGravityTree(LAMMPS *lmp, int narg, char **arg) :
   while (iarg < narg) {
     const std::string key = arg[iarg];
     if (iarg + 1 >= narg)
-      error->all(FLERR, "fix gravity/tree: keyword '{}' needs a value (fix ID group gravity/tree "
+      error->all(FLERR,
+                 "fix gravity/tree: keyword '{}' needs a value (fix ID group gravity/tree "
                  "[theta t] [order 0|2|3] [every k] [G g] [mode tree|fmm|direct] [soft eps|auto] "
                  "[simd yes|no] [leaf n] [ngroup n])",
                  key);
@@ -654,8 +657,7 @@ FixGravityTree::FixGravityTree(LAMMPS *lmp, int narg, char **arg) :
       else if (v == "direct")
         mode = DIRECT;
       else
-        error->all(FLERR, "fix gravity/tree: mode must be 'tree', 'fmm' or 'direct', got '{}'",
-                   v);
+        error->all(FLERR, "fix gravity/tree: mode must be 'tree', 'fmm' or 'direct', got '{}'", v);
     } else if (key == "soft") {
       if (strcmp(val, "auto") == 0)
         soft = -1.0;
@@ -1102,6 +1104,7 @@ void FixGravityTree::compute_moments()
     // cell's b_max sphere, where the expansion converges.
     cell.crit = theta > 0.0 ? std::max(bmax / theta, bmax) : std::numeric_limits<double>::max();
   }
+
   // the multipoles packed contiguously for the particle-cell kernel
   mpole.resize((size_t) CSTRIDE * ncell);
   for (int c = 0; c < ncell; ++c) {
@@ -1281,7 +1284,6 @@ void FixGravityTree::eval_targets(int first, int count, double &npp, double &npc
   }
 }
 
-
 /* ----------------------------------------------------------------------
    mode fmm, step 1: the dual walk (Dehnen 2002) over pairs of a target cell t (holding atoms of
    this rank) and a source cell s. A pair is taken as one cell-cell interaction when the two
@@ -1336,8 +1338,8 @@ void FixGravityTree::walk_group_fmm(int g, const int *src, int nsrc)
   // particle-cell terms, so small groups take far cells particle by particle
   const bool use_m2l = cg.count >= FMM_MIN_GROUP;
   const int small = order == 3   ? SMALL_CELL_OCTUPOLE
-      : order == 2                 ? SMALL_CELL_QUADRUPOLE
-                                   : SMALL_CELL_MONOPOLE;
+                    : order == 2 ? SMALL_CELL_QUADRUPOLE
+                                 : SMALL_CELL_MONOPOLE;
   const Cell *cl = cells.data();
   auto push_particles = [this](const Cell &c) {
     const size_t n = prange.size();
@@ -1353,10 +1355,13 @@ void FixGravityTree::walk_group_fmm(int g, const int *src, int nsrc)
     const int end = cl[n].next;
     while (n < end) {
       const Cell &c = cl[n];
+      // The cell-cell test is about the group's expansion centre (its centre of mass) and
+      // radius b_max, as in dual_walk(); the particle-cell test only needs every particle of
+      // the group outside crit, so it uses the group's tighter bounding sphere, as walk_group()
       const double d2 =
           sq(c.com[0] - cg.com[0]) + sq(c.com[1] - cg.com[1]) + sq(c.com[2] - cg.com[2]);
-      const double far = c.crit + cg.crit;    // cell-cell criterion, as in dual_walk()
-      const double reach = c.crit + rb;       // particle-cell criterion, as in walk_group()
+      const double far = c.crit + cg.crit;
+      const double reach = c.crit + rb;
       const double db2 = sq(c.com[0] - gb[0]) + sq(c.com[1] - gb[1]) + sq(c.com[2] - gb[2]);
       if (use_m2l && d2 > far * far) {
         lidx.push_back(n);
@@ -1778,5 +1783,8 @@ double FixGravityTree::memory_usage()
   bytes += sizeof(double) *
       (mpole.capacity() + csoa.capacity() + psoa.capacity() + 3 * tx.capacity());
   bytes += sizeof(int) * (prange.capacity() + cidx.capacity());
+  bytes += sizeof(double) * (local.capacity() + lsoa.capacity());
+  bytes += sizeof(int) *
+      (ownprefix.capacity() + m2l_pairs.capacity() + deferred.capacity() + lidx.capacity());
   return bytes;
 }

@@ -36,7 +36,9 @@ class FixGravityTree : public Fix {
   // skip pointer), so those fields sit together; moments are kept in a separate array.
   struct Cell {
     double com[3];     // centre of mass
-    double crit;       // acceptance radius: a target sphere must lie beyond crit (+ its radius)
+    double crit;       // acceptance radius max(b_max / theta, b_max): a target sphere must lie
+                       // beyond crit (+ its radius); two cells interact as cells (mode fmm)
+                       // when their centres are farther apart than the sum of their crit
     double rmax;       // b_max: largest distance of one of its particles from com
     int next;          // index of the next cell after this cell's subtree (threaded depth-first)
     int first, count;  // particles [first, first+count) in tree order
@@ -89,15 +91,15 @@ class FixGravityTree : public Fix {
   std::vector<double> csoa;     // accepted cells of the current group, as CSTRIDE rows
   std::vector<double> psoa;     // particle sources of the current group: x, y, z, m rows
   std::vector<double> tx, ty, tz;  // positions in tree order, structure of arrays
-  double pad_pos[3];            // where the massless padding sources of the lists sit
+  double pad_pos[3];               // where the massless padding sources of the lists sit
 
   // ---- mode fmm: cell-cell interactions (M2L) and local expansions ----
-  std::vector<int> ownprefix;   // number of my particles before each tree-order position
-  std::vector<int> m2l_pairs;   // (target, source) cells above the groups, as found by the walk
-  std::vector<int> deferred;    // (group, source cell) pairs left to the walk of each group
-  std::vector<int> lidx;        // cells whose expansions the current group takes in (M2L)
-  std::vector<double> local;    // local expansion of every target cell about its com
-  std::vector<double> lsoa;     // the M2L sources of one target as CSTRIDE rows
+  std::vector<int> ownprefix;    // number of my particles before each tree-order position
+  std::vector<int> m2l_pairs;    // (target, source) cells above the groups, as found by the walk
+  std::vector<int> deferred;     // (group, source cell) pairs left to the walk of each group
+  std::vector<int> lidx;         // cells whose expansions the current group takes in (M2L)
+  std::vector<double> local;     // local expansion of every target cell about its com
+  std::vector<double> lsoa;      // the M2L sources of one target as CSTRIDE rows
 
   // ---- stored field for reuse between refreshes (only when refresh_every > 1) ----
   bool field_valid;
@@ -135,10 +137,7 @@ class FixGravityTree : public Fix {
   template <int ORDER> void eval_fmm(double &npp, double &npc, double &ncc);
   void dual_walk(int t, int s);
   void walk_group_fmm(int g, const int *src, int nsrc);
-  bool owns_any(const Cell &c) const
-  {
-    return ownprefix[c.first + c.count] > ownprefix[c.first];
-  }
+  bool owns_any(const Cell &c) const { return ownprefix[c.first + c.count] > ownprefix[c.first]; }
   void eval_direct(double &npp);
   void store_field();
   bool reuse_field();

@@ -487,21 +487,42 @@ constexpr int expansion_order(int morder)
 
 // One lane type per instruction set: plain doubles and, when the file is compiled for AVX2 and
 // FMA (the default RUBBLE_ARCH on such a CPU), the four doubles of an AVX register.
+// load_rows(m, idx, row) gives row[k] = value k of the cell rows m + stride * idx[lane] for the
+// first nrows values (rows as in the multipole array, see compute_moments).
 struct Lane1 {
   using V = double;
   static constexpr int W = 1;
-  static V load(const double *p) { return *p; }
   static V set1(double x) { return x; }
   static V rsqrt(V x) { return 1.0 / std::sqrt(x); }
   static double sum(V x) { return x; }
+  template <int NROWS> static void load_rows(const double *m, int stride, const int *idx, V *row)
+  {
+    const double *p = m + (size_t) stride * idx[0];
+    for (int k = 0; k < NROWS; ++k) row[k] = p[k];
+  }
 };
 #if defined(__AVX2__) && defined(__FMA__)
 #define RUBBLE_GRAVITY_VEC4 1
 struct Lane4 {
   using V = __m256d;
   static constexpr int W = 4;
-  static V load(const double *p) { return _mm256_loadu_pd(p); }
   static V set1(double x) { return _mm256_set1_pd(x); }
+  // four cells side by side: 4 x 4 blocks transposed in registers
+  template <int NROWS> static void load_rows(const double *m, int stride, const int *idx, V *row)
+  {
+    const double *p0 = m + (size_t) stride * idx[0], *p1 = m + (size_t) stride * idx[1],
+                 *p2 = m + (size_t) stride * idx[2], *p3 = m + (size_t) stride * idx[3];
+    for (int b = 0; b < NROWS; b += 4) {
+      const V r0 = _mm256_loadu_pd(p0 + b), r1 = _mm256_loadu_pd(p1 + b),
+              r2 = _mm256_loadu_pd(p2 + b), r3 = _mm256_loadu_pd(p3 + b);
+      const V t0 = _mm256_unpacklo_pd(r0, r1), t1 = _mm256_unpackhi_pd(r0, r1),
+              t2 = _mm256_unpacklo_pd(r2, r3), t3 = _mm256_unpackhi_pd(r2, r3);
+      row[b] = _mm256_permute2f128_pd(t0, t2, 0x20);
+      row[b + 1] = _mm256_permute2f128_pd(t1, t3, 0x20);
+      row[b + 2] = _mm256_permute2f128_pd(t0, t2, 0x31);
+      row[b + 3] = _mm256_permute2f128_pd(t1, t3, 0x31);
+    }
+  }
   static V rsqrt(V x) { return _mm256_set1_pd(1.0) / _mm256_sqrt_pd(x); }
   static double sum(V v)
   {
@@ -512,13 +533,15 @@ struct Lane4 {
 };
 #endif
 
-// Adds to C the expansion of order P about z of the sources [lo, hi) of an interaction list
-// (rows as in pc_scalar: cells with moments of order MORDER, or with MORDER = 0 particles, of
-// which only the rows x, y, z, m are read), one source per lane; returns where it stopped (a
-// multiple of the lane width).
+// Adds to C the expansion of order P about z of the cells idx[lo, hi) (rows of stride values in
+// m, as in the interaction lists of pc_scalar, moments up to order MORDER), one cell per lane;
+// returns where it stopped (a multiple of the lane width).
 template <int P, int MORDER, class L>
-int m2l_lanes(const double *const *c, int lo, int hi, const double *z, double *C)
+int m2l_lanes(const double *m, int stride, const int *idx, int lo, int hi, const double *z,
+              double *C)
 {
+  // rows read: com and mass (0-3), quadrupole (4-9), octupole (10-19), in blocks of four
+  constexpr int NROWS = MORDER >= 3 ? 20 : (MORDER == 2 ? 12 : 4);
   using T = Tables<P>;
   using V = typename L::V;
   constexpr int NC = T::NC;
@@ -529,7 +552,9 @@ int m2l_lanes(const double *const *c, int lo, int hi, const double *z, double *C
   for (int i = 0; i < NC; ++i) acc[i] = L::set1(0.0);
   int l = lo;
   for (; l + L::W <= hi; l += L::W) {
-    const V r[3] = {zx - L::load(c[0] + l), zy - L::load(c[1] + l), zz - L::load(c[2] + l)};
+    V src[20];
+    L::template load_rows<NROWS>(m, stride, idx + l, src);
+    const V r[3] = {zx - src[0], zy - src[1], zz - src[2]};
     const V rinv = L::rsqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
     const V rinv2 = rinv * rinv;
     V g[P + 1];
@@ -545,10 +570,9 @@ int m2l_lanes(const double *const *c, int lo, int hi, const double *z, double *C
     for (int t = 0; t < (int) T::dterms.size(); ++t)
       d[T::dterms[t].out] +=
           mono[T::dterms[t].mono] * (L::set1(T::dterms[t].coef) * g[T::dterms[t].g]);
-    V src[20];
 #pragma GCC unroll 20
-    for (int k = 3; k < 20; ++k)
-      if (weight[k] != 0.0) src[k] = L::set1(weight[k]) * L::load(c[k] + l);
+    for (int k = 3; k < NROWS; ++k)
+      if (weight[k] != 0.0) src[k] = L::set1(weight[k]) * src[k];
 #pragma GCC unroll 256
     for (int t = 0; t < (int) m2l.size(); ++t) acc[m2l[t].out] += src[m2l[t].a] * d[m2l[t].b];
   }
@@ -557,15 +581,16 @@ int m2l_lanes(const double *const *c, int lo, int hi, const double *z, double *C
 }
 
 template <int P, int MORDER>
-void m2l_list(const double *const *c, int n, const double *z, double *C, bool simd)
+void m2l_list(const double *m, int stride, const int *idx, int n, const double *z, double *C,
+              bool simd)
 {
   int l = 0;
 #ifdef RUBBLE_GRAVITY_VEC4
-  if (simd) l = m2l_lanes<P, MORDER, Lane4>(c, 0, n, z, C);
+  if (simd) l = m2l_lanes<P, MORDER, Lane4>(m, stride, idx, 0, n, z, C);
 #else
   (void) simd;
 #endif
-  if (l < n) m2l_lanes<P, MORDER, Lane1>(c, l, n, z, C);
+  if (l < n) m2l_lanes<P, MORDER, Lane1>(m, stride, idx, l, n, z, C);
 }
 
 // out += the expansion C shifted by s (the new centre minus the old)
@@ -1421,19 +1446,6 @@ template <int ORDER> void FixGravityTree::eval_fmm(double &npp, double &npc, dou
   std::vector<int> start, srcs;
   bucket_pairs(m2l_pairs, ncell, start, srcs);
   local.assign((size_t) NC * ncell, 0.0);
-  const double *rows[CSTRIDE];
-  // returns the padded length
-  auto pack = [this, &rows](const int *idx, int n) {
-    const int np = padded(n);
-    lsoa.resize((size_t) CSTRIDE * np);
-    for (int l = 0; l < n; ++l) {
-      const double *src = &mpole[(size_t) CSTRIDE * idx[l]];
-      for (int r = 0; r < CSTRIDE; ++r) lsoa[(size_t) r * np + l] = src[r];
-    }
-    pad_rows(lsoa.data(), CSTRIDE, n, np);
-    for (int r = 0; r < CSTRIDE; ++r) rows[r] = lsoa.data() + (size_t) r * np;
-    return np;
-  };
   for (int t = 0; t < ncell;) {
     const Cell &c = cells[t];
     if (c.group >= 0 || !owns_any(c)) {
@@ -1443,8 +1455,7 @@ template <int ORDER> void FixGravityTree::eval_fmm(double &npp, double &npc, dou
     double *C = &local[(size_t) NC * t];
     const int n = start[t + 1] - start[t];
     if (n > 0) {
-      const int np = pack(&srcs[start[t]], n);
-      taylor::m2l_list<P, ORDER>(rows, np, c.com, C, use_simd);
+      taylor::m2l_list<P, ORDER>(mpole.data(), CSTRIDE, &srcs[start[t]], n, c.com, C, use_simd);
       ncc += n;
     }
     if (c.parent >= 0) {
@@ -1470,8 +1481,7 @@ template <int ORDER> void FixGravityTree::eval_fmm(double &npp, double &npc, dou
     walk_group_fmm(g, &srcs[start[g]], start[g + 1] - start[g]);
     const int n = static_cast<int>(lidx.size());
     if (n > 0) {
-      const int np = pack(lidx.data(), n);
-      taylor::m2l_list<P, ORDER>(rows, np, c.com, C, use_simd);
+      taylor::m2l_list<P, ORDER>(mpole.data(), CSTRIDE, lidx.data(), n, c.com, C, use_simd);
       ncc += n;
     }
     eval_targets<ORDER>(c.first, c.count, npp, npc, C, c.com);
@@ -1783,7 +1793,7 @@ double FixGravityTree::memory_usage()
   bytes += sizeof(double) *
       (mpole.capacity() + csoa.capacity() + psoa.capacity() + 3 * tx.capacity());
   bytes += sizeof(int) * (prange.capacity() + cidx.capacity());
-  bytes += sizeof(double) * (local.capacity() + lsoa.capacity());
+  bytes += sizeof(double) * local.capacity();
   bytes += sizeof(int) *
       (ownprefix.capacity() + m2l_pairs.capacity() + deferred.capacity() + lidx.capacity());
   return bytes;

@@ -99,7 +99,6 @@ class FixGravityTree : public Fix {
   std::vector<int> deferred;     // (group, source cell) pairs left to the walk of each group
   std::vector<int> lidx;         // cells whose expansions the current group takes in (M2L)
   std::vector<double> local;     // local expansion of every target cell about its com
-  std::vector<double> lsoa;      // the M2L sources of one target as CSTRIDE rows
 
   // ---- stored field for reuse between refreshes (only when refresh_every > 1) ----
   bool field_valid;

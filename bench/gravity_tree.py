@@ -2,13 +2,19 @@
 
 Prints (as Markdown tables):
 
-1. for N in {2000, 8000, 18000, 64000} particles of a uniform random ball and theta in
-   {0.2, 0.3, 0.5, 0.7, 1.0}: RMS and 99th-percentile relative force error against direct
-   summation (``mode direct`` of the same fix, itself checked against numpy in the tests),
-   milliseconds per evaluation, interactions per particle and the speed-up over direct summation;
-2. the cost exponent fitted in N between 8000 and 64000 for every theta;
+1. for N in {2000, 8000, 18000, 64000} particles of a uniform random ball, ``mode tree`` at theta
+   in {0.2, 0.3, 0.5, 0.7, 1.0} and ``mode fmm`` at theta in {0.3, 0.4, 0.5, 0.55, 0.6, 0.7}:
+   RMS and 99th-percentile relative force error against direct summation (``mode direct`` of the
+   same fix, itself checked against numpy in the tests), time per evaluation, interactions per
+   particle and the speed-up over direct summation;
+2. the cost exponent fitted in N between 8000 and 64000 for every setting;
 3. the effect of the refresh interval k on the trajectory of a settled, spinning body over one
    spin period (4 h): position error against the k = 1 run and time saved.
+
+Times are the best of several evaluations of the same configuration, as measured by the fix
+itself (vector entries 2 and 12): wall-clock time and the processor time of the process. The
+speed-ups use processor time, which other jobs sharing the machine inflate far less than wall
+time; both are printed.
 
 This is a script that prints figures, not a test: nothing is asserted.
 
@@ -57,30 +63,35 @@ def forces_by_id(lmp):
     return f[np.argsort(tag)]
 
 
-def evaluate(lmp, args, nrun):
-    """Forces after ``run nrun`` (nothing moves) and the mean wall time per evaluation."""
+def evaluate(lmp, args, repeats):
+    """Forces (nothing moves) and the best wall and processor time of ``repeats`` evaluations."""
     lmp.command(f"fix grav all gravity/tree {args}")
-    lmp.command(f"run {nrun}")
+    wall, cpu = [], []
+    for _ in range(repeats):
+        lmp.command("run 0")
+        wall.append(lmp.extract_fix("grav", 0, 1, 1))
+        cpu.append(lmp.extract_fix("grav", 0, 1, 11))
     f = forces_by_id(lmp)
-    vec = [lmp.extract_fix("grav", 0, 1, i) for i in range(10)]
+    vec = [lmp.extract_fix("grav", 0, 1, i) for i in range(12)]
     lmp.command("unfix grav")
-    return f, vec[2] / vec[3], vec
+    return f, min(wall), min(cpu), vec
 
 
-def error_table(lmp, sizes, thetas, nrun):
+def error_table(lmp, sizes, settings, repeats):
     rows, times, direct_t = [], {}, {}
     for n in sizes:
         ball(lmp, n)
-        fref, td, _ = evaluate(lmp, "mode direct", 0)
-        direct_t[n] = td
+        fref, wd, td, _ = evaluate(lmp, "mode direct", max(2, repeats - 1))
+        direct_t[n] = (wd, td)
         norm = np.linalg.norm(fref, axis=1)
-        for th in thetas:
-            f, t, vec = evaluate(lmp, f"theta {th}", nrun)
+        for mode, th in settings:
+            f, w, t, vec = evaluate(lmp, f"mode {mode} theta {th}", repeats)
             e = np.linalg.norm(f - fref, axis=1) / norm
-            rows.append((n, th, np.sqrt(np.mean(e**2)), np.percentile(e, 99), 1e3 * t, vec[6],
-                         vec[8], td / t))
-            times[(n, th)] = t
-        print(f"  N = {n}: direct {1e3 * td:.1f} ms", flush=True)
+            rows.append((n, mode, th, np.sqrt(np.mean(e**2)), np.percentile(e, 99), 1e3 * w,
+                         1e3 * t, vec[6], vec[8], vec[10], td / t))
+            times[(n, mode, th)] = t
+        print(f"  N = {n}: direct {1e3 * wd:.1f} ms wall, {1e3 * td:.1f} ms processor",
+              flush=True)
     return rows, times, direct_t
 
 
@@ -146,44 +157,49 @@ def main():
     ap.add_argument("--quick", action="store_true", help="small sizes (about a minute)")
     args = ap.parse_args()
     if args.quick:
-        sizes, thetas, nrun = [2000, 8000, 18000], [0.3, 0.5, 0.7], 2
+        sizes, repeats = [2000, 8000, 18000], 2
+        settings = [("tree", 0.5), ("fmm", 0.5), ("fmm", 0.6)]
         spin_radius, spin_fraction, ks = 60.0, 0.05, [1, 5, 20]
     else:
-        sizes, thetas, nrun = [2000, 8000, 18000, 64000], [0.2, 0.3, 0.5, 0.7, 1.0], 3
+        sizes, repeats = [2000, 8000, 18000, 64000], 4
+        settings = ([("tree", th) for th in (0.2, 0.3, 0.5, 0.7, 1.0)]
+                    + [("fmm", th) for th in (0.3, 0.4, 0.5, 0.55, 0.6, 0.7)])
         spin_radius, spin_fraction, ks = 60.0, 1.0, [1, 2, 5, 10, 20]
 
     print(f"# fix gravity/tree benchmark ({platform.machine()}, {platform.processor() or ''}"
           f" 1 MPI rank, LAMMPS {runtime.lammps_version()})\n")
     lmp = runtime.lammps_instance()
-    rows, times, direct_t = error_table(lmp, sizes, thetas, nrun)
+    rows, times, direct_t = error_table(lmp, sizes, settings, repeats)
 
-    print("\n| N | theta | RMS rel. error | 99% rel. error | ms / eval | interactions / particle "
-          "| of which cells | speed-up vs direct |")
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for n, th, rms, p99, ms, inter, cells, sp in rows:
-        print(f"| {n} | {th} | {rms:.2e} | {p99:.2e} | {ms:.1f} | {inter:.0f} | {cells:.0f} "
-              f"| {sp:.1f} |")
-    print("\n| N | direct summation, ms / eval |\n|---:|---:|")
+    print("\n| N | mode | theta | RMS rel. error | 99% rel. error | ms / eval (wall) "
+          "| ms / eval (processor) | particle terms / particle | of which cells "
+          "| cell-cell / particle | speed-up vs direct |")
+    print("|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for n, mode, th, rms, p99, w, ms, inter, cells, cc, sp in rows:
+        print(f"| {n} | {mode} | {th} | {rms:.2e} | {p99:.2e} | {w:.1f} | {ms:.1f} | {inter:.0f} "
+              f"| {cells:.0f} | {cc:.1f} | {sp:.1f} |")
+    print("\n| N | direct summation, ms / eval (wall) | (processor) |\n|---:|---:|---:|")
     for n in sizes:
-        print(f"| {n} | {1e3 * direct_t[n]:.1f} |")
+        print(f"| {n} | {1e3 * direct_t[n][0]:.1f} | {1e3 * direct_t[n][1]:.1f} |")
 
     fit = [n for n in sizes if n >= 8000]
     if len(fit) >= 2:
-        print(f"\nCost exponent p in t ~ N^p, least-squares over N = {fit}:\n")
-        print("| theta | p (tree) |\n|---:|---:|")
-        for th in thetas:
-            p = np.polyfit(np.log(fit), np.log([times[(n, th)] for n in fit]), 1)[0]
-            print(f"| {th} | {p:.3f} |")
-        pd = np.polyfit(np.log(fit), np.log([direct_t[n] for n in fit]), 1)[0]
-        print(f"| direct | {pd:.3f} |")
+        print(f"\nCost exponent p in t ~ N^p (processor time), least-squares over N = {fit}:\n")
+        print("| mode | theta | p |\n|---|---:|---:|")
+        for mode, th in settings:
+            p = np.polyfit(np.log(fit), np.log([times[(n, mode, th)] for n in fit]), 1)[0]
+            print(f"| {mode} | {th} | {p:.3f} |")
+        pd = np.polyfit(np.log(fit), np.log([direct_t[n][1] for n in fit]), 1)[0]
+        print(f"| direct | | {pd:.3f} |")
     if 18000 in sizes:
-        ok = [r for r in rows if r[0] == 18000 and r[2] <= 1e-3]
+        ok = [r for r in rows if r[0] == 18000 and r[3] <= 1e-3]
         if ok:
-            best = max(ok, key=lambda r: r[7])
-            print(f"\nAt N = 18000 the fastest setting with RMS error <= 1e-3 is theta = {best[1]}"
-                  f" (RMS {best[2]:.2e}): {best[7]:.1f}x faster than direct summation.")
+            best = max(ok, key=lambda r: r[10])
+            print(f"\nAt N = 18000 the fastest setting with RMS error <= 1e-3 is mode {best[1]} "
+                  f"theta = {best[2]} (RMS {best[3]:.2e}): {best[10]:.1f}x faster than direct "
+                  f"summation.")
         else:
-            print("\nAt N = 18000 no theta of this table reaches RMS error <= 1e-3.")
+            print("\nAt N = 18000 no setting of this table reaches RMS error <= 1e-3.")
 
     # --- refresh interval on a trajectory ---
     spacing = 10.0

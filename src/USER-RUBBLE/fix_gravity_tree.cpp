@@ -19,6 +19,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <ctime>
 #include <limits>
 #include <numeric>
 
@@ -34,7 +35,7 @@ namespace {
 // resolution of double-precision coordinates, so only (nearly) coincident centres get here.
 constexpr int MAX_DEPTH = 40;
 // Number of entries of the global output vector.
-constexpr int NVECTOR = 11;
+constexpr int NVECTOR = 12;
 // Version tag of the restart record.
 constexpr double RESTART_VERSION = 1.0;
 // Accepted cells with this few particles are summed particle by particle: that is exact and
@@ -634,7 +635,7 @@ FixGravityTree::FixGravityTree(LAMMPS *lmp, int narg, char **arg) :
     soft(-1.0), eps2(0.0), use_simd(true), leafsize(-1), groupsize(-1), ntotal(0), depth(0),
     field_valid(false), last_refresh(-1), energy(0.0), energy_corr_local(0.0), energy_corr_step(-1),
     energy_step(-1), energy_now(0.0), time_last(0.0), time_total(0.0), nevals(0.0), inter_pp(0.0),
-    inter_pc(0.0), inter_cc(0.0), treedepth_out(0.0), ncells_out(0.0)
+    inter_pc(0.0), inter_cc(0.0), cpu_last(0.0), treedepth_out(0.0), ncells_out(0.0)
 {
   com_all[0] = com_all[1] = com_all[2] = 0.0;
 
@@ -1503,6 +1504,7 @@ void FixGravityTree::eval_direct(double &npp)
 void FixGravityTree::evaluate()
 {
   const double t0 = MPI_Wtime();
+  const std::clock_t c0 = std::clock();
   gather();
   if (mode != DIRECT) build_tree();
 
@@ -1564,14 +1566,16 @@ void FixGravityTree::evaluate()
     elocal += 0.5 * (rmass ? rmass[i] : tmass[type[i]]) * phi[k];
   }
   const double tlocal = MPI_Wtime() - t0;
+  const double clocal = double(std::clock() - c0) / CLOCKS_PER_SEC;
 
-  double in[5] = {elocal, npp, npc, tlocal, ncc}, out[5];
-  MPI_Allreduce(in, out, 5, MPI_DOUBLE, MPI_SUM, world);
+  double in[6] = {elocal, npp, npc, tlocal, ncc, clocal}, out[6];
+  MPI_Allreduce(in, out, 6, MPI_DOUBLE, MPI_SUM, world);
   energy = out[0];
   const double nn = ntotal > 0 ? (double) ntotal : 1.0;
   inter_pp = out[1] / nn;
   inter_pc = out[2] / nn;
   inter_cc = out[4] / nn;
+  cpu_last = out[5] / comm->nprocs;    // mean over ranks
   time_last = out[3] / comm->nprocs;    // mean over ranks
   time_total += time_last;
   nevals += 1.0;
@@ -1714,6 +1718,8 @@ double FixGravityTree::compute_vector(int n)
       return (double) ntotal;
     case 10:
       return inter_cc;
+    case 11:
+      return cpu_last;
     default:
       return 0.0;
   }

@@ -118,6 +118,7 @@ class FixGravityTree : public Fix {
   double nevals;
   double inter_pp, inter_pc;            // mean particle-particle / particle-cell interactions
   double inter_cc;                      // cell-cell interactions (M2L) per particle
+  double cpu_last;                      // processor time of the last evaluation (s)
   double treedepth_out, ncells_out;
 
   void evaluate();

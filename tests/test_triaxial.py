@@ -76,6 +76,7 @@ def test_specimen_preparation(specimen):
     # the nominal one. The fabric must be nearly isotropic (~1,000 contacts give a sampling floor
     # of ~7/sqrt(N) ~ 0.2, see docs/analysis.md).
     assert 400 < specimen["n"] < 800
+    assert specimen["settled"]
     assert 0.62 < specimen["packing_carved"] < 0.72
     assert 0.57 < specimen["packing"] < specimen["packing_carved"]
     walls = np.asarray(specimen["walls"])

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Dict, Optional, Sequence
@@ -38,11 +39,14 @@ class Preset:
     r_min: float = 0.006
     r_max: float = 0.018
     collapse_steps: int = 15000
+    # surface gravity of the collapsing cloud (m/s^2): impacts grow as sqrt(g R_cloud), so a
+    # larger cloud gets a weaker field (g R_cloud ~ 5 m^2/s^2 for every preset) and more steps
+    g_surface: float = 20.0
 
 
 PRESETS: Dict[str, Preset] = {
     # the paper's specimen: 340 x 340 x 720 mm, ~14,000 particles after carving
-    "paper": Preset((0.34, 0.34, 0.72), collapse_steps=30000),
+    "paper": Preset((0.34, 0.34, 0.72), collapse_steps=40000, g_surface=8.0),
     # ~1,600 particles: half the paper's edges
     "small": Preset((0.17, 0.17, 0.36), collapse_steps=18000),
     # ~550 particles: the test suite's specimen (same grains, fewer of them)
@@ -127,15 +131,18 @@ def write_data(path: Path, x: np.ndarray, r: np.ndarray, box: np.ndarray) -> Non
 
 
 def prepare(preset: str = "small", outdir: str | Path = ".", seed: int = 1, nprocs: int = 1,
-            steps: Optional[int] = None, g_surface: float = 20.0, soften: float = 25.0,
+            steps: Optional[int] = None, g_surface: Optional[float] = None, soften: float = 25.0,
             sigma_prep: float = 50e3, verbose: bool = False) -> dict:
     """Prepare a triaxial specimen with the two-stage procedure of SPEC section 6.
 
     1. Radii from dN/dr ~ r^-3 (6-18 mm), placed at random in a spherical cloud at ~30% solid
        fraction, collapsed under self-gravity with frictionless, cohesionless contacts of
        restitution 0.1 (``in.prepare``). G is scaled so that the cloud's surface gravity is
-       ``g_surface`` (m/s^2; ~20 gives a collapse in ~0.1 s model time at impact speeds well below
-       1 m/s); only the final geometry matters. For the same reason the collapse uses a
+       ``g_surface`` (m/s^2; default: the preset's, 20 for the tiny and small clouds of radius
+       0.23 and 0.32 m, 8 for the paper's of 0.59 m, which keeps g R_cloud, the square of the
+       infall speed, at ~5-6 m^2/s^2: a collapse in 0.1-0.3 s model time; at 20 m/s^2 the paper
+       cloud's impacts exceed the overlap stop limit of the softened springs). Only the final
+       geometry matters. For the same reason the collapse uses a
        softer spring, k_N / ``soften``, with the time step sqrt(soften) times the paper's (the
        same steps per collision); the static overlaps at the end (self-weight of a few kPa) stay
        far below 1% of r_min, and the triaxial deck consolidates at the paper's k_N.
@@ -155,6 +162,7 @@ def prepare(preset: str = "small", outdir: str | Path = ".", seed: int = 1, npro
     dict
         ``n`` (particles kept), ``packing`` (solid fraction of the wall box after compaction),
         ``packing_carved`` (solid fraction of the carved particles over the nominal box),
+        ``settled`` (the compaction walls held sigma_prep before the step budget ran out),
         ``walls`` (the six final wall positions, m), ``anisotropy`` (fabric anisotropy of the
         specimen's contacts after compaction, 0 = isotropic; see ``rubble.analysis.contacts``),
         ``n_contacts``, ``G``, ``specimen`` (the include file for ``in.triaxial``), ``seconds``.
@@ -178,7 +186,7 @@ def prepare(preset: str = "small", outdir: str | Path = ".", seed: int = 1, npro
     radius_cloud = r_dense * (eta_dense / eta_cloud) ** (1.0 / 3.0)
     x, r = random_cloud(radius_cloud, power_law_radii(n, p.r_min, p.r_max, rng), rng)
     mass = RHO_P * 4.0 / 3.0 * math.pi * r**3
-    G = g_surface * radius_cloud**2 / mass.sum()
+    G = (g_surface or p.g_surface) * radius_cloud**2 / mass.sum()
     lim = 1.3 * radius_cloud
     write_data(out / f"cloud_{preset}.data", x, r, np.array([[-lim, lim]] * 3))
     if verbose:
@@ -219,9 +227,13 @@ def prepare(preset: str = "small", outdir: str | Path = ".", seed: int = 1, npro
                      nprocs=nprocs, cwd=out, log=log, screen=verbose)
     line = [ln for ln in (out / log).read_text().splitlines() if ln.startswith("COMPACT")][-1]
     words = line.split()
-    if float(words[words.index("done") + 1]) != 1.0:
-        raise RuntimeError(f"specimen {preset}: the compaction walls did not settle at "
-                           f"sigma_prep = {sigma_prep:g} Pa within its step budget ({line})")
+    settled = float(words[words.index("done") + 1]) == 1.0
+    if not settled:
+        # The specimen is still usable (the triaxial deck consolidates it again, with friction,
+        # to its own sigma_3); say so rather than throw away the run.
+        warnings.warn(f"specimen {preset}: the compaction walls did not hold sigma_prep = "
+                      f"{sigma_prep:g} Pa within 0.2% for 400 steps within the step budget; "
+                      f"the specimen is written from the last state ({line})")
     walls = np.array([float(w) for w in words[words.index("walls") + 1:]])
     packing = solid / float(np.prod(walls[1::2] - walls[0::2]))
 
@@ -235,13 +247,15 @@ def prepare(preset: str = "small", outdir: str | Path = ".", seed: int = 1, npro
     inc = out / f"{spec}.in"
     inc.write_text(
         f"# specimen {preset}: {int(inside.sum())} particles carved from a collapsed cloud of "
-        f"{len(rs)} (seed {seed}), compacted by frictionless walls at {sigma_prep:g} Pa\n"
+        f"{len(rs)} (seed {seed}), compacted by frictionless walls at {sigma_prep:g} Pa"
+        f"{'' if settled else ' (not settled within the step budget)'}\n"
         f"# packing fraction {packing:.4f} (carved, over the nominal box: {packing_carved:.4f}), "
         f"fabric anisotropy {aniso:.4f}\n"
         f"read_data {spec}.data\n"
         f"variable wall_box string \"{' '.join(f'{v:.17g}' for v in walls)}\"\n")
     return dict(n=int(inside.sum()), n_cloud=int(len(rs)), packing=packing,
-                packing_carved=packing_carved, walls=walls.tolist(), anisotropy=aniso,
+                packing_carved=packing_carved, settled=settled, walls=walls.tolist(),
+                anisotropy=aniso,
                 n_contacts=n_contacts, G=G, specimen=str(inc), seconds=time.time() - t0)
 
 

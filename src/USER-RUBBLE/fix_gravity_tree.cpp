@@ -1163,6 +1163,33 @@ void FixGravityTree::compute_moments()
 }
 
 /* ----------------------------------------------------------------------
+   cells with at most this many particles are summed particle by particle: their multipole term
+   would cost more than the pairs
+------------------------------------------------------------------------- */
+
+int FixGravityTree::small_cell_limit() const
+{
+  return order == 3 ? SMALL_CELL_OCTUPOLE
+                    : (order == 2 ? SMALL_CELL_QUADRUPOLE : SMALL_CELL_MONOPOLE);
+}
+
+/* ----------------------------------------------------------------------
+   add a leaf's particles to a list of (first, count) ranges; leaves met one after the other are
+   usually neighbours in tree order, so their ranges are merged
+------------------------------------------------------------------------- */
+
+void FixGravityTree::push_particles(std::vector<int> &ranges, const Cell &c)
+{
+  const size_t n = ranges.size();
+  if (n > 0 && ranges[n - 2] + ranges[n - 1] == c.first)
+    ranges[n - 1] += c.count;
+  else {
+    ranges.push_back(c.first);
+    ranges.push_back(c.count);
+  }
+}
+
+/* ----------------------------------------------------------------------
    interaction lists shared by all particles of group g: a cell is accepted when the group's
    bounding sphere lies wholly beyond the cell's acceptance radius, so the criterion holds for
    every particle of the group (Barnes 1990, vectorised tree walk)
@@ -1175,21 +1202,8 @@ void FixGravityTree::walk_group(int g)
   const double *gc = &gcentre[4 * g];
   const double rg = gc[3];
   const int ncell = static_cast<int>(cells.size());
-  const int small = order == 3   ? SMALL_CELL_OCTUPOLE
-      : order == 2                 ? SMALL_CELL_QUADRUPOLE
-                                   : SMALL_CELL_MONOPOLE;
+  const int small = small_cell_limit();
   const Cell *cl = cells.data();
-
-  // leaves met one after the other are usually neighbours in tree order: merge their ranges
-  auto push_particles = [this](const Cell &c) {
-    const size_t n = prange.size();
-    if (n > 0 && prange[n - 2] + prange[n - 1] == c.first)
-      prange[n - 1] += c.count;
-    else {
-      prange.push_back(c.first);
-      prange.push_back(c.count);
-    }
-  };
 
   int n = 0;
   while (n < ncell) {
@@ -1198,12 +1212,12 @@ void FixGravityTree::walk_group(int g)
     const double reach = c.crit + rg;
     if (d2 > reach * reach) {
       if (c.count <= small)
-        push_particles(c);
+        push_particles(prange, c);
       else
         cidx.push_back(n);
       n = c.next;
     } else if (c.leaf) {
-      push_particles(c);
+      push_particles(prange, c);
       n = c.next;
     } else {
       ++n;
@@ -1363,19 +1377,8 @@ void FixGravityTree::walk_group_fmm(int g, const int *src, int nsrc)
   // one cell-cell term and the expansion of the group cost about as much as FMM_MIN_GROUP
   // particle-cell terms, so small groups take far cells particle by particle
   const bool use_m2l = cg.count >= FMM_MIN_GROUP;
-  const int small = order == 3   ? SMALL_CELL_OCTUPOLE
-                    : order == 2 ? SMALL_CELL_QUADRUPOLE
-                                 : SMALL_CELL_MONOPOLE;
+  const int small = small_cell_limit();
   const Cell *cl = cells.data();
-  auto push_particles = [this](const Cell &c) {
-    const size_t n = prange.size();
-    if (n > 0 && prange[n - 2] + prange[n - 1] == c.first)
-      prange[n - 1] += c.count;
-    else {
-      prange.push_back(c.first);
-      prange.push_back(c.count);
-    }
-  };
   for (int i = 0; i < nsrc; ++i) {
     int n = src[i];
     const int end = cl[n].next;
@@ -1394,12 +1397,12 @@ void FixGravityTree::walk_group_fmm(int g, const int *src, int nsrc)
         n = c.next;
       } else if (db2 > reach * reach) {
         if (c.count <= small)
-          push_particles(c);
+          push_particles(prange, c);
         else
           cidx.push_back(n);
         n = c.next;
       } else if (c.leaf) {
-        push_particles(c);
+        push_particles(prange, c);
         n = c.next;
       } else {
         ++n;

@@ -129,6 +129,8 @@ class FixGravityTree : public Fix {
                  bool in_group, std::vector<int> &scratch, const std::vector<double> &sx);
   void compute_moments();
   void walk_group(int g);
+  int small_cell_limit() const;
+  static void push_particles(std::vector<int> &ranges, const Cell &c);
   int padded(int n) const;
   void pad_rows(double *soa, int nrows, int n, int np) const;
   template <int ORDER>

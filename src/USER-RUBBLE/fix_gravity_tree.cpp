@@ -1190,42 +1190,6 @@ void FixGravityTree::push_particles(std::vector<int> &ranges, const Cell &c)
 }
 
 /* ----------------------------------------------------------------------
-   interaction lists shared by all particles of group g: a cell is accepted when the group's
-   bounding sphere lies wholly beyond the cell's acceptance radius, so the criterion holds for
-   every particle of the group (Barnes 1990, vectorised tree walk)
-------------------------------------------------------------------------- */
-
-void FixGravityTree::walk_group(int g)
-{
-  prange.clear();
-  cidx.clear();
-  const double *gc = &gcentre[4 * g];
-  const double rg = gc[3];
-  const int ncell = static_cast<int>(cells.size());
-  const int small = small_cell_limit();
-  const Cell *cl = cells.data();
-
-  int n = 0;
-  while (n < ncell) {
-    const Cell &c = cl[n];
-    const double d2 = sq(c.com[0] - gc[0]) + sq(c.com[1] - gc[1]) + sq(c.com[2] - gc[2]);
-    const double reach = c.crit + rg;
-    if (d2 > reach * reach) {
-      if (c.count <= small)
-        push_particles(prange, c);
-      else
-        cidx.push_back(n);
-      n = c.next;
-    } else if (c.leaf) {
-      push_particles(prange, c);
-      n = c.next;
-    } else {
-      ++n;
-    }
-  }
-}
-
-/* ----------------------------------------------------------------------
    Interaction lists are padded to whole vectors of the SIMD kernels with massless sources at
    pad_pos, far outside the tree: they add exactly zero (every power of 1/r the kernels form
    stays a normal number there) and spare the scalar remainder loops.
@@ -1328,7 +1292,7 @@ void FixGravityTree::eval_targets(int first, int count, double &npp, double &npc
    mode fmm, step 1: the dual walk (Dehnen 2002) over pairs of a target cell t (holding atoms of
    this rank) and a source cell s. A pair is taken as one cell-cell interaction when the two
    b_max spheres are far apart, |c_t - c_s| > (b_t + b_s) max(1/theta, 1); otherwise the bigger
-   cell is split. Target cells stop at the groups, whose pairs are left to walk_group_fmm(). The
+   cell is split. Target cells stop at the groups, whose pairs are left to walk_group(). The
    interaction is one-sided (s acts on t only, not both ways), so the work of a rank is that of
    its own atoms and every cell sees the same pairs in the same order whatever the rank count.
 ------------------------------------------------------------------------- */
@@ -1360,13 +1324,15 @@ void FixGravityTree::dual_walk(int t, int s)
 }
 
 /* ----------------------------------------------------------------------
-   mode fmm, step 2: the lists of group g from the source cells the dual walk left to it. Far
-   cells go into the group's local expansion (M2L); nearer ones that pass the particle-cell
-   criterion of mode tree for every particle of the group are summed per particle (M2P); the
-   rest is opened down to leaves, whose particles are summed pair by pair.
+   interaction lists shared by all particles of group g, from the subtrees rooted at the cells
+   src[0..nsrc) (mode tree: the whole tree; mode fmm, step 2: the source cells the dual walk left
+   to the group). A cell is taken per particle (M2P) when the group's bounding sphere lies wholly
+   beyond the cell's acceptance radius, so the criterion holds for every particle of the group
+   (Barnes 1990, vectorised tree walk); with m2l, far cells go into the group's local expansion
+   first; the rest is opened down to leaves, whose particles are summed pair by pair.
 ------------------------------------------------------------------------- */
 
-void FixGravityTree::walk_group_fmm(int g, const int *src, int nsrc)
+void FixGravityTree::walk_group(int g, const int *src, int nsrc, bool m2l)
 {
   prange.clear();
   cidx.clear();
@@ -1376,7 +1342,7 @@ void FixGravityTree::walk_group_fmm(int g, const int *src, int nsrc)
   const double rb = gb[3];
   // one cell-cell term and the expansion of the group cost about as much as FMM_MIN_GROUP
   // particle-cell terms, so small groups take far cells particle by particle
-  const bool use_m2l = cg.count >= FMM_MIN_GROUP;
+  const bool use_m2l = m2l && cg.count >= FMM_MIN_GROUP;
   const int small = small_cell_limit();
   const Cell *cl = cells.data();
   for (int i = 0; i < nsrc; ++i) {
@@ -1386,13 +1352,13 @@ void FixGravityTree::walk_group_fmm(int g, const int *src, int nsrc)
       const Cell &c = cl[n];
       // The cell-cell test is about the group's expansion centre (its centre of mass) and
       // radius b_max, as in dual_walk(); the particle-cell test only needs every particle of
-      // the group outside crit, so it uses the group's tighter bounding sphere, as walk_group()
-      const double d2 =
-          sq(c.com[0] - cg.com[0]) + sq(c.com[1] - cg.com[1]) + sq(c.com[2] - cg.com[2]);
+      // the group outside crit, so it uses the group's tighter bounding sphere
       const double far = c.crit + cg.crit;
       const double reach = c.crit + rb;
       const double db2 = sq(c.com[0] - gb[0]) + sq(c.com[1] - gb[1]) + sq(c.com[2] - gb[2]);
-      if (use_m2l && d2 > far * far) {
+      if (use_m2l &&
+          sq(c.com[0] - cg.com[0]) + sq(c.com[1] - cg.com[1]) + sq(c.com[2] - cg.com[2]) >
+              far * far) {
         lidx.push_back(n);
         n = c.next;
       } else if (db2 > reach * reach) {
@@ -1482,7 +1448,7 @@ template <int ORDER> void FixGravityTree::eval_fmm(double &npp, double &npc, dou
       const double s[3] = {c.com[0] - p.com[0], c.com[1] - p.com[1], c.com[2] - p.com[2]};
       taylor::l2l<P>(&local[(size_t) NC * c.parent], s, C);
     }
-    walk_group_fmm(g, &srcs[start[g]], start[g + 1] - start[g]);
+    walk_group(g, &srcs[start[g]], start[g + 1] - start[g], true);
     const int n = static_cast<int>(lidx.size());
     if (n > 0) {
       taylor::m2l_list<P, ORDER>(mpole.data(), CSTRIDE, lidx.data(), n, c.com, C, use_simd);
@@ -1546,7 +1512,8 @@ void FixGravityTree::evaluate()
       bool any = false;
       for (int j = c.first; j < c.first + c.count && !any; ++j) any = owned[j] >= 0;
       if (!any) continue;
-      walk_group(g);
+      const int root = 0;
+      walk_group(g, &root, 1, false);
       if (order == 3)
         eval_targets<3>(c.first, c.count, npp, npc);
       else if (order == 2)

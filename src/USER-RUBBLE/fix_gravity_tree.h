@@ -128,7 +128,7 @@ class FixGravityTree : public Fix {
   int build_cell(int first, int count, const double centre[3], double half, int lvl, int parent,
                  bool in_group, std::vector<int> &scratch, const std::vector<double> &sx);
   void compute_moments();
-  void walk_group(int g);
+  void walk_group(int g, const int *src, int nsrc, bool m2l);
   int small_cell_limit() const;
   static void push_particles(std::vector<int> &ranges, const Cell &c);
   int padded(int n) const;
@@ -138,7 +138,6 @@ class FixGravityTree : public Fix {
                     const double *expansion = nullptr, const double *centre = nullptr);
   template <int ORDER> void eval_fmm(double &npp, double &npc, double &ncc);
   void dual_walk(int t, int s);
-  void walk_group_fmm(int g, const int *src, int nsrc);
   bool owns_any(const Cell &c) const { return ownprefix[c.first + c.count] > ownprefix[c.first]; }
   void eval_direct(double &npp);
   void store_field();

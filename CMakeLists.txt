@@ -128,6 +128,12 @@ target_link_libraries(rubbleplugin PRIVATE ${RUBBLE_LAMMPS_TARGETS})
 target_compile_definitions(rubbleplugin PRIVATE RUBBLE_BUILT_LAMMPS_NUM=${RUBBLE_BUILT_NUM}
                                                 RUBBLE_PACKAGE_VERSION="${PROJECT_VERSION}")
 target_compile_options(rubbleplugin PRIVATE -Wall -Wextra)
+# The contact kernel is a `#pragma omp simd` loop (one SIMD lane per contact): honour the pragma
+# without linking OpenMP; let square roots vectorise (errno is never read) and both sides of a
+# lane-wise choice be computed (the plugin never traps floating-point exceptions).
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang|IntelLLVM")
+  target_compile_options(rubbleplugin PRIVATE -fopenmp-simd -fno-math-errno -fno-trapping-math)
+endif()
 # Instruction set. The plugin is compiled on the machine that runs it, so by default it uses AVX2
 # and FMA when this CPU and compiler have them (-march=x86-64-v3): the contact kernel then needs
 # about a third fewer instructions. RUBBLE_ARCH=none builds for any x86-64 (e.g. when login and

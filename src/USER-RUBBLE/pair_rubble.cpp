@@ -26,6 +26,52 @@ using namespace RubbleContact;
 
 static const char HISTORY_ID[] = "RUBBLE_HISTORY";
 
+/* ----------------------------------------------------------------------
+   the batch: columns of what the laws read and return, one entry per touching pair
+------------------------------------------------------------------------- */
+
+namespace {
+// Contacts per batch: the columns a step without output touches (about 50) then fill 25 kB,
+// which stays in the L1 cache between the three passes. A multiple of 8, so that a padded batch
+// fills whole SIMD vectors of any width up to 8 doubles.
+constexpr int BATCH = 64;
+
+enum BatchColumn {
+  // gathered, in the orientation of the neighbour list (i, j)
+  C_DX, C_DY, C_DZ,       // x_i - x_j
+  C_RSQ,                  // |x_i - x_j|^2
+  C_RI, C_RJ, C_MI, C_MJ,
+  C_DVX, C_DVY, C_DVZ,    // v_j - v_i
+  C_WIX, C_WIY, C_WIZ,
+  C_WJX, C_WJY, C_WJZ,
+  C_SIGN,                 // +1 if i has the smaller id (i is "a"), -1 otherwise
+  C_HIST,                 // NHIST columns of springs, in and out (canonical orientation)
+  C_KN = C_HIST + NHIST,  // coefficients of the type pair (see Coeffs), gathered unless uniform
+  C_KS, C_INV_KS, C_GN, C_GS, C_MU_S, C_BETA, C_COH, C_MU_R, C_MU_T, C_ROLL,
+  C_NGATHER,              // columns above are inputs (copied when a batch is padded)
+  // results, in the orientation (i, j)
+  C_FX = C_NGATHER, C_FY, C_FZ,    // force on i
+  C_TIX, C_TIY, C_TIZ,             // torque on i
+  C_TJX, C_TJY, C_TJZ,             // torque on j
+  C_DELTA,
+  C_ENERGY,                        // only when energy is tallied
+  // only when contacts are recorded, canonical orientation (a, b)
+  C_NX, C_NY, C_NZ, C_LA, C_FN, C_FN_TOTAL, C_FTX, C_FTY, C_FTZ, C_MRX, C_MRY, C_MRZ,
+  C_MTX, C_MTY, C_MTZ, C_AREA, C_FLAGS,
+  NCOLUMN
+};
+
+// What a kernel computes: STEP advances the springs and returns forces and torques; DETAILED
+// also the energy and what compute rubble/contacts records; SETUP is DETAILED without advancing
+// the springs (the setup of a run).
+enum KernelMode { STEP, DETAILED, SETUP };
+}    // namespace
+
+struct PairRubble::ContactBatch {
+  alignas(64) double col[NCOLUMN][BATCH];
+  int i[BATCH], j[BATCH], e[BATCH];    // atoms and neighbour-list entry of each contact
+};
+
 /* ---------------------------------------------------------------------- */
 
 PairRubble::PairRubble(LAMMPS *lmp) :
@@ -33,7 +79,8 @@ PairRubble::PairRubble(LAMMPS *lmp) :
     overlap_warn(0.03), overlap_stop(0.10), dt_warn_steps(30.0), dt_stop_steps(10.0),
     check_every(1), overlap_warned(0), fix_history(nullptr),
     records_at(-1), erased_local(0.0), lhist(nullptr), ltouch(nullptr), loffset(nullptr),
-    list_built(-1), lhist_max(0), loffset_max(0)
+    list_built(-1), lhist_max(0), loffset_max(0), batch(nullptr), coeffs(nullptr),
+    coeffs_ready(false), coeffs_uniform(false), any_rolling(false), any_cohesive(false)
 {
   single_enable = 0;          // forces depend on contact history
   restartinfo = 1;
@@ -58,6 +105,8 @@ PairRubble::~PairRubble()
   memory->destroy(lhist);
   memory->destroy(ltouch);
   memory->destroy(loffset);
+  delete batch;
+  delete[] coeffs;
   if (modify && modify->get_fix_by_id(HISTORY_ID)) modify->delete_fix(HISTORY_ID);
 }
 
@@ -360,6 +409,7 @@ void PairRubble::init_style()
   if (!fix_history) error->all(FLERR, "pair_style rubble: could not create its history fix");
   fix_history->pair = this;
   list_built = -1;    // the working copy is refilled from the store at the first force call
+  coeffs_ready = false;    // coefficients may have changed; init_one mixes them after this
 
   // Largest radius and smallest mass of each type: the first sets the neighbour cutoff, the
   // second the collision time of the lightest contact.
@@ -468,6 +518,8 @@ void PairRubble::compute(int eflag, int vflag)
   int nonfinite = 0;
 
   if (neighbor->lastcall != list_built || !lhist) working_from_store();
+  if (!batch) batch = new ContactBatch;
+  if (!coeffs_ready) prepare_coeffs();
 
   if (evflag) {
     if (record) contact_loop<1, 1>(advance, apply, maxratio, kn_needed, nonfinite);
@@ -499,24 +551,184 @@ double PairRubble::erased_energy()
 }
 
 /* ----------------------------------------------------------------------
+   per type pair coefficients in the form the kernel reads, and which kernel the scene needs
+------------------------------------------------------------------------- */
+
+void PairRubble::prepare_coeffs()
+{
+  const int n = atom->ntypes + 1;
+  delete[] coeffs;
+  coeffs = new Coeffs[n * n];
+  any_rolling = any_cohesive = false;
+  coeffs_uniform = true;
+  const Coeffs &first = coeffs[n + 1];
+  for (int i = 1; i < n; ++i)
+    for (int j = 1; j < n; ++j) {
+      const Params &p = params[i][j];
+      coeffs[i * n + j] = coeffs_of(p);
+      any_rolling = any_rolling || p.rolling;
+      any_cohesive = any_cohesive || p.cohesive;
+      if (i > 1 || j > 1)
+        coeffs_uniform = coeffs_uniform && memcmp(&coeffs[i * n + j], &first, sizeof(Coeffs)) == 0;
+    }
+  // With one set of coefficients the columns are filled here, once, and never gathered.
+  if (coeffs_uniform) {
+    const double *c = &first.kn;
+    for (int s = 0; s < C_NGATHER - C_KN; ++s)
+      for (int k = 0; k < BATCH; ++k) batch->col[C_KN + s][k] = c[s];
+  }
+  coeffs_ready = true;
+}
+
+namespace {
+// One lane of the batched kernel: contact k of the batch. It is a function of its own so that
+// its locals are introduced by inlining, after the simd loop has been lowered, and become
+// vector registers rather than per-lane arrays in memory.
+template <int ROLLING, int COHESIVE, int MODE>
+RUBBLE_INLINE double evaluate_lane(double (*__restrict col)[BATCH], int k, double dt)
+{
+  constexpr bool ADVANCE = MODE != SETUP;
+  constexpr bool DETAIL = MODE != STEP;
+  // Swap into the canonical orientation a -> b (a = smaller id). Negating a difference and
+  // choosing between two values are exact, so a contact that straddles two processors
+  // gets bit-identical inputs on both, whichever of its atoms is i there.
+  const double sg = col[C_SIGN][k];
+  const bool ifirst = sg > 0.0;
+  ContactState c;
+  c.dx = {-sg * col[C_DX][k], -sg * col[C_DY][k], -sg * col[C_DZ][k]};
+  c.rsq = col[C_RSQ][k];
+  // (load both, then choose: a conditional load would be a branch)
+  const double ri = col[C_RI][k], rj = col[C_RJ][k], mi = col[C_MI][k], mj = col[C_MJ][k];
+  c.ra = ifirst ? ri : rj;
+  c.rb = ifirst ? rj : ri;
+  c.ma = ifirst ? mi : mj;
+  c.mb = ifirst ? mj : mi;
+  c.dv = {sg * col[C_DVX][k], sg * col[C_DVY][k], sg * col[C_DVZ][k]};
+  const Vec3 wi = {col[C_WIX][k], col[C_WIY][k], col[C_WIZ][k]};
+  const Vec3 wj = {col[C_WJX][k], col[C_WJY][k], col[C_WJZ][k]};
+  c.wa = select(ifirst, wi, wj);
+  c.wb = select(ifirst, wj, wi);
+
+  const Coeffs p = {col[C_KN][k],   col[C_KS][k],   col[C_INV_KS][k], col[C_GN][k],
+                    col[C_GS][k],   col[C_MU_S][k], col[C_BETA][k],   col[C_COH][k],
+                    col[C_MU_R][k], col[C_MU_T][k], col[C_ROLL][k]};
+  Springs h = {{col[C_HIST + H_SLIDE][k], col[C_HIST + H_SLIDE + 1][k],
+                col[C_HIST + H_SLIDE + 2][k]},
+               {col[C_HIST + H_ROLL][k], col[C_HIST + H_ROLL + 1][k],
+                col[C_HIST + H_ROLL + 2][k]},
+               col[C_HIST + H_TWIST][k]};
+
+  Geometry g;
+  Result r;
+  evaluate_contact<ROLLING != 0, COHESIVE != 0, ADVANCE, DETAIL>(p, c, dt, h, g, r);
+
+  col[C_HIST + H_SLIDE][k] = h.slide.x;
+  col[C_HIST + H_SLIDE + 1][k] = h.slide.y;
+  col[C_HIST + H_SLIDE + 2][k] = h.slide.z;
+  if (ROLLING) {
+    col[C_HIST + H_ROLL][k] = h.roll.x;
+    col[C_HIST + H_ROLL + 1][k] = h.roll.y;
+    col[C_HIST + H_ROLL + 2][k] = h.roll.z;
+    col[C_HIST + H_TWIST][k] = h.twist;
+  }
+
+  // back to the orientation (i, j)
+  const Vec3 fi = sg * r.f;
+  const Vec3 ti = select(ifirst, r.ta, r.tb);
+  const Vec3 tj = select(ifirst, r.tb, r.ta);
+  col[C_FX][k] = fi.x;
+  col[C_FY][k] = fi.y;
+  col[C_FZ][k] = fi.z;
+  col[C_TIX][k] = ti.x;
+  col[C_TIY][k] = ti.y;
+  col[C_TIZ][k] = ti.z;
+  col[C_TJX][k] = tj.x;
+  col[C_TJY][k] = tj.y;
+  col[C_TJZ][k] = tj.z;
+  col[C_DELTA][k] = g.delta;
+
+  if (DETAIL) {
+    col[C_ENERGY][k] = r.energy;
+    col[C_NX][k] = g.n.x;
+    col[C_NY][k] = g.n.y;
+    col[C_NZ][k] = g.n.z;
+    col[C_LA][k] = g.la;
+    col[C_FN][k] = r.fn;
+    col[C_FN_TOTAL][k] = r.fn_total;
+    col[C_FTX][k] = r.ft.x;
+    col[C_FTY][k] = r.ft.y;
+    col[C_FTZ][k] = r.ft.z;
+    col[C_MRX][k] = r.mr.x;
+    col[C_MRY][k] = r.mr.y;
+    col[C_MRZ][k] = r.mr.z;
+    col[C_MTX][k] = r.mt.x;
+    col[C_MTY][k] = r.mt.y;
+    col[C_MTZ][k] = r.mt.z;
+    col[C_AREA][k] = r.area;
+    col[C_FLAGS][k] =
+        (r.slide ? CAP_SLIDE : 0) + (r.roll ? CAP_ROLL : 0) + (r.twist ? CAP_TWIST : 0);
+  }
+  return fi.x + fi.y + fi.z + ti.x + ti.y + ti.z;
+}
+}    // namespace
+
+/* ----------------------------------------------------------------------
+   evaluate the contact laws over a batch, one SIMD lane per contact (see KernelMode). Returns
+   the sum of all forces and torques (finite unless a contact blew up).
+------------------------------------------------------------------------- */
+
+template <int ROLLING, int COHESIVE, int MODE>
+double PairRubble::evaluate_batch(int nb, double dt)
+{
+  double(*__restrict col)[BATCH] = batch->col;
+  double check = 0.0;
+#pragma omp simd reduction(+ : check)
+  for (int k = 0; k < nb; ++k) check += evaluate_lane<ROLLING, COHESIVE, MODE>(col, k, dt);
+  return check;
+}
+
+/* ----------------------------------------------------------------------
+   the kernel for this scene: rolling/cohesion compiled in only where some type pair has them
+------------------------------------------------------------------------- */
+
+PairRubble::BatchKernel PairRubble::select_kernel(int mode) const
+{
+  static const BatchKernel table[3][3] = {
+      {&PairRubble::evaluate_batch<0, 0, 0>, &PairRubble::evaluate_batch<0, 0, 1>,
+       &PairRubble::evaluate_batch<0, 0, 2>},
+      {&PairRubble::evaluate_batch<1, 0, 0>, &PairRubble::evaluate_batch<1, 0, 1>,
+       &PairRubble::evaluate_batch<1, 0, 2>},
+      {&PairRubble::evaluate_batch<1, 1, 0>, &PairRubble::evaluate_batch<1, 1, 1>,
+       &PairRubble::evaluate_batch<1, 1, 2>}};
+  const int kind = any_cohesive ? 2 : (any_rolling ? 1 : 0);
+  return table[kind][mode];
+}
+
+/* ----------------------------------------------------------------------
    the contact loop, compiled once for each combination of energy/virial tally and contact
-   recording, so that steps without output carry neither branch nor the recorded quantities
+   recording, so that steps without output carry neither branch nor the recorded quantities.
+   The neighbour list is walked in batches of up to BATCH touching pairs: gather, evaluate,
+   scatter. Forces are added in neighbour-list order, as a plain loop would add them.
 ------------------------------------------------------------------------- */
 
 template <int EVFLAG, int RECORD>
 void PairRubble::contact_loop(bool advance, bool apply, double &maxratio, double &kn_needed,
                               int &nonfinite)
 {
-  double **x = atom->x;
-  double **v = atom->v;
-  double **f = atom->f;
-  double **omega = atom->omega;
-  double **torque = atom->torque;
+  const int nall = atom->nlocal + atom->nghost;
+  if (nall == 0 || list->inum == 0) return;
+  // LAMMPS stores per-atom 3-vectors contiguously: index the flat arrays directly
+  const double *const xf = atom->x[0];
+  const double *const vf = atom->v[0];
+  const double *const wf = atom->omega[0];
+  double *const ff = atom->f[0];
+  double *const tf = atom->torque[0];
   const double *radius = atom->radius;
   const double *rmass = atom->rmass;
   const int *type = atom->type;
   const tagint *tag = atom->tag;
   const int nlocal = atom->nlocal;
+  const int ntp = atom->ntypes + 1;
   const double dt = update->dt;
   const bool eflag_any = eflag_either != 0;
 
@@ -525,123 +737,177 @@ void PairRubble::contact_loop(bool advance, bool apply, double &maxratio, double
   const int *numneigh = list->numneigh;
   int **firstneigh = list->firstneigh;
 
-  for (int ii = 0; ii < inum; ++ii) {
-    const int i = ilist[ii];
-    const double xi = x[i][0], yi = x[i][1], zi = x[i][2];
-    const double ri = radius[i];
-    const int itype = type[i];
-    const int *jlist = firstneigh[i];
-    const int jnum = numneigh[i];
-    const int e0 = loffset[ii];
+  const BatchKernel kernel =
+      select_kernel(!advance ? SETUP : ((RECORD || (EVFLAG && eflag_any)) ? DETAILED : STEP));
+  double(*col)[BATCH] = batch->col;
+  int *bi = batch->i, *bj = batch->j, *be = batch->e;
+  double check = 0.0;
 
-    for (int jj = 0; jj < jnum; ++jj) {
-      const int j = jlist[jj] & NEIGHMASK;
-      const double delx = xi - x[j][0];
-      const double dely = yi - x[j][1];
-      const double delz = zi - x[j][2];
-      const double rsq = delx * delx + dely * dely + delz * delz;
-      const double radsum = ri + radius[j];
-      const int e = e0 + jj;
-      double *h = lhist + (bigint) e * NHIST;
+  int ii = 0, jj = 0;
+  while (ii < inum) {
+    // ---- gather the next touching pairs; not touching: end a contact that existed
+    int nb = 0;
+    while (ii < inum) {
+      const int i = ilist[ii];
+      const double xi = xf[3 * i], yi = xf[3 * i + 1], zi = xf[3 * i + 2];
+      const double ri = radius[i], mi = rmass[i];
+      const double vxi = vf[3 * i], vyi = vf[3 * i + 1], vzi = vf[3 * i + 2];
+      const double wxi = wf[3 * i], wyi = wf[3 * i + 1], wzi = wf[3 * i + 2];
+      const tagint itag = tag[i];
+      const int itype = type[i];
+      const int *jlist = firstneigh[i];
+      const int jnum = numneigh[i];
+      const int e0 = loffset[ii];
+      for (; jj < jnum && nb < BATCH; ++jj) {
+        const int j = jlist[jj] & NEIGHMASK;
+        const double delx = xi - xf[3 * j];
+        const double dely = yi - xf[3 * j + 1];
+        const double delz = zi - xf[3 * j + 2];
+        const double rsq = delx * delx + dely * dely + delz * delz;
+        const double rj = radius[j];
+        const double radsum = ri + rj;
+        const int e = e0 + jj;
+        double *h = lhist + (bigint) e * NHIST;
 
-      if (rsq >= radsum * radsum) {
-        // Not touching: a contact that existed has just ended; its history is erased.
-        if (ltouch[e]) {
-          ltouch[e] = 0;
-          // count each ended contact once: on the processor of its smaller id if it straddles
-          if (j < nlocal || tag[i] < tag[j])
-            erased_local += spring_energy(params[itype][type[j]], ri, radius[j], h);
+        if (rsq >= radsum * radsum) {
+          // Not touching: a contact that existed has just ended; its history is erased.
+          if (ltouch[e]) {
+            ltouch[e] = 0;
+            // count each ended contact once: on the processor of its smaller id if it straddles
+            if (j < nlocal || itag < tag[j])
+              erased_local += spring_energy(params[itype][type[j]], ri, rj, h);
+          }
+          continue;
         }
-        continue;
+        if (!ltouch[e]) {
+          ltouch[e] = 1;
+          for (int s = 0; s < NHIST; ++s) h[s] = 0.0;
+        }
+        if (itag == tag[j])
+          error->one(FLERR, "pair_style rubble: atom {} touches its own periodic image", itag);
+
+        const int k = nb++;
+        col[C_DX][k] = delx;
+        col[C_DY][k] = dely;
+        col[C_DZ][k] = delz;
+        col[C_RSQ][k] = rsq;
+        col[C_RI][k] = ri;
+        col[C_RJ][k] = rj;
+        col[C_MI][k] = mi;
+        col[C_MJ][k] = rmass[j];
+        col[C_DVX][k] = vf[3 * j] - vxi;
+        col[C_DVY][k] = vf[3 * j + 1] - vyi;
+        col[C_DVZ][k] = vf[3 * j + 2] - vzi;
+        col[C_WIX][k] = wxi;
+        col[C_WIY][k] = wyi;
+        col[C_WIZ][k] = wzi;
+        col[C_WJX][k] = wf[3 * j];
+        col[C_WJY][k] = wf[3 * j + 1];
+        col[C_WJZ][k] = wf[3 * j + 2];
+        col[C_SIGN][k] = itag < tag[j] ? 1.0 : -1.0;
+        for (int s = 0; s < NHIST; ++s) col[C_HIST + s][k] = h[s];
+        if (!coeffs_uniform) {
+          const double *c = &coeffs[itype * ntp + type[j]].kn;
+          for (int s = 0; s < C_NGATHER - C_KN; ++s) col[C_KN + s][k] = c[s];
+        }
+        bi[k] = i;
+        bj[k] = j;
+        be[k] = e;
       }
-      if (!ltouch[e]) {
-        ltouch[e] = 1;
-        for (int s = 0; s < NHIST; ++s) h[s] = 0.0;
-      }
-      if (tag[i] == tag[j])
-        error->one(FLERR, "pair_style rubble: atom {} touches its own periodic image", tag[i]);
+      if (jj < jnum) break;    // the batch is full inside this atom's neighbours
+      ++ii;
+      jj = 0;
+    }
+    if (nb == 0) break;
 
-      // Evaluate from the smaller id, so that every processor computes it identically.
-      const bool i_first = tag[i] < tag[j];
-      const int a = i_first ? i : j;
-      const int b = i_first ? j : i;
-      const Params &p = params[itype][type[j]];
+    // ---- evaluate; a partly filled batch is padded with copies of its last contact, so that
+    // every contact runs through the same vector code (no scalar remainder loop)
+    const int nbpad = (nb + 7) & ~7;
+    for (int c = 0; c < C_NGATHER; ++c)
+      for (int k = nb; k < nbpad; ++k) col[c][k] = col[c][nb - 1];
+    check += (this->*kernel)(nbpad, dt);
 
-      Geometry g;
-      contact_geometry(x[a], x[b], radius[a], radius[b], rmass[a], rmass[b], g);
-
-      Result r;
-      evaluate_contact(p, g, v[a], v[b], omega[a], omega[b], dt, advance, h, r, eflag_any);
-
-      // force on i: +F if i is a, -F otherwise
-      const double sgn = i_first ? 1.0 : -1.0;
-      const double fx = sgn * r.f[0], fy = sgn * r.f[1], fz = sgn * r.f[2];
+    // ---- scatter
+    for (int k = 0; k < nb; ++k) {
+      const int i = bi[k];
+      const int j = bj[k];
+      const double fx = col[C_FX][k], fy = col[C_FY][k], fz = col[C_FZ][k];
       if (apply) {
-        const double *ti = i_first ? r.ta : r.tb;
-        const double *tj = i_first ? r.tb : r.ta;
-        f[i][0] += fx;
-        f[i][1] += fy;
-        f[i][2] += fz;
-        torque[i][0] += ti[0];
-        torque[i][1] += ti[1];
-        torque[i][2] += ti[2];
+        ff[3 * i] += fx;
+        ff[3 * i + 1] += fy;
+        ff[3 * i + 2] += fz;
+        tf[3 * i] += col[C_TIX][k];
+        tf[3 * i + 1] += col[C_TIY][k];
+        tf[3 * i + 2] += col[C_TIZ][k];
         if (j < nlocal) {
-          f[j][0] -= fx;
-          f[j][1] -= fy;
-          f[j][2] -= fz;
-          torque[j][0] += tj[0];
-          torque[j][1] += tj[1];
-          torque[j][2] += tj[2];
+          ff[3 * j] -= fx;
+          ff[3 * j + 1] -= fy;
+          ff[3 * j + 2] -= fz;
+          tf[3 * j] += col[C_TJX][k];
+          tf[3 * j + 1] += col[C_TJY][k];
+          tf[3 * j + 2] += col[C_TJZ][k];
         }
       }
-
-      const double rmin = MIN(ri, radius[j]);
-      if (g.delta > maxratio * rmin) {
-        maxratio = g.delta / rmin;
-        kn_needed = p.kn * maxratio / 0.01;
+      if (advance) {
+        double *h = lhist + (bigint) be[k] * NHIST;
+        for (int s = 0; s < NHIST; ++s) h[s] = col[C_HIST + s][k];
       }
-      if (!std::isfinite(fx + fy + fz + r.ta[0] + r.ta[1] + r.ta[2])) nonfinite = 1;
 
-      if (EVFLAG) ev_tally_xyz(i, j, nlocal, 0, r.energy, 0.0, fx, fy, fz, delx, dely, delz);
+      const double rmin = MIN(col[C_RI][k], col[C_RJ][k]);
+      const double delta = col[C_DELTA][k];
+      if (delta > maxratio * rmin) {
+        maxratio = delta / rmin;
+        kn_needed = col[C_KN][k] * maxratio / 0.01;
+      }
+
+      if (EVFLAG)
+        ev_tally_xyz(i, j, nlocal, 0, eflag_any ? col[C_ENERGY][k] : 0.0, 0.0, fx, fy, fz,
+                     col[C_DX][k], col[C_DY][k], col[C_DZ][k]);
 
       if (RECORD && (j < nlocal || tag[i] < tag[j])) {
-        const double cp[3] = {x[a][0] + g.la * g.n[0], x[a][1] + g.la * g.n[1],
-                              x[a][2] + g.la * g.n[2]};
+        const double sg = col[C_SIGN][k];
+        const int a = sg > 0.0 ? i : j;
+        const int b = sg > 0.0 ? j : i;
+        const double la = col[C_LA][k];
+        const double n[3] = {col[C_NX][k], col[C_NY][k], col[C_NZ][k]};
+        const double area = col[C_AREA][k];
+        const double fn_total = col[C_FN_TOTAL][k];
+        const int flags = static_cast<int>(col[C_FLAGS][k]);
         const double rec[NSTORE] = {(double) tag[a],
                                      (double) tag[b],
-                                     cp[0],
-                                     cp[1],
-                                     cp[2],
-                                     g.n[0],
-                                     g.n[1],
-                                     g.n[2],
-                                     g.delta,
-                                     r.fn,
-                                     r.fn_total,
-                                     r.ft[0],
-                                     r.ft[1],
-                                     r.ft[2],
-                                     r.mr[0],
-                                     r.mr[1],
-                                     r.mr[2],
-                                     r.mt[0],
-                                     r.mt[1],
-                                     r.mt[2],
-                                     r.area,
-                                     r.area > 0.0 ? r.fn_total / r.area : 0.0,
-                                     (r.flags & CAP_SLIDE) ? 1.0 : 0.0,
-                                     (r.flags & CAP_ROLL) ? 1.0 : 0.0,
-                                     (r.flags & CAP_TWIST) ? 1.0 : 0.0,
-                                     r.f[0],
-                                     r.f[1],
-                                     r.f[2],
+                                     xf[3 * a] + la * n[0],
+                                     xf[3 * a + 1] + la * n[1],
+                                     xf[3 * a + 2] + la * n[2],
+                                     n[0],
+                                     n[1],
+                                     n[2],
+                                     delta,
+                                     col[C_FN][k],
+                                     fn_total,
+                                     col[C_FTX][k],
+                                     col[C_FTY][k],
+                                     col[C_FTZ][k],
+                                     col[C_MRX][k],
+                                     col[C_MRY][k],
+                                     col[C_MRZ][k],
+                                     col[C_MTX][k],
+                                     col[C_MTY][k],
+                                     col[C_MTZ][k],
+                                     area,
+                                     area > 0.0 ? fn_total / area : 0.0,
+                                     (flags & CAP_SLIDE) ? 1.0 : 0.0,
+                                     (flags & CAP_ROLL) ? 1.0 : 0.0,
+                                     (flags & CAP_TWIST) ? 1.0 : 0.0,
+                                     sg * fx,
+                                     sg * fy,
+                                     sg * fz,
                                      (double) atom->mask[a],
                                      (double) atom->mask[b]};
         records.insert(records.end(), rec, rec + NSTORE);
       }
     }
   }
-
+  if (!std::isfinite(check)) nonfinite = 1;
 }
 
 /* ----------------------------------------------------------------------

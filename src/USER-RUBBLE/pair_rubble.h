@@ -84,6 +84,22 @@ class PairRubble : public Pair {
   int lhist_max, loffset_max;
   void working_from_store();
 
+  // Contacts are evaluated in batches of touching pairs (see contact_loop): a gather pass
+  // copies what the laws read into the columns of a ContactBatch, the laws run over the batch
+  // with one SIMD lane per contact, and a scatter pass adds forces and torques and stores the
+  // history back.
+  struct ContactBatch;
+  ContactBatch *batch;
+  RubbleContact::Coeffs *coeffs;    // per type pair, [itype * (ntypes + 1) + jtype]
+  bool coeffs_ready;                // set up for this run
+  bool coeffs_uniform;              // all type pairs alike: the batch columns are filled once
+  bool any_rolling, any_cohesive;   // which kernel the scene needs
+  void prepare_coeffs();
+  template <int ROLLING, int COHESIVE, int MODE>
+  double evaluate_batch(int nb, double dt);
+  using BatchKernel = double (PairRubble::*)(int, double);
+  BatchKernel select_kernel(int mode) const;
+
  public:
   void store_from_working();
   void count_contacts(double *per_atom);

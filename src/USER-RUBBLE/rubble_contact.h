@@ -10,6 +10,12 @@
    towards the other ("b"): n = (x_b - x_a)/|x_b - x_a|, u is the velocity of b relative to a at
    the contact point, and every returned force/moment acts on a (b receives the opposite force;
    the moments on b are returned separately because the lever arms differ).
+
+   The laws are written without branches: every cap is a lane-wise choice between two computed
+   values. The pair style evaluates contacts in batches with one SIMD lane per contact, and a
+   branch would stop the compiler from vectorising the loop. Both sides of a choice are computed
+   from safe operands, so the side not taken never produces a floating-point exception that
+   matters (its value is discarded).
 ------------------------------------------------------------------------- */
 
 #ifndef RUBBLE_CONTACT_H
@@ -17,33 +23,50 @@
 
 #include <cmath>
 
+#if defined(__GNUC__)
+#define RUBBLE_INLINE inline __attribute__((always_inline))
+#else
+#define RUBBLE_INLINE inline
+#endif
+
 namespace RubbleContact {
 
-// ---------------------------------------------------------------------- small vector helpers
+// ---------------------------------------------------------------------- small vectors
+
+// A 3-vector passed by value. Inside the batched contact loop the compiler splits it into its
+// components, one SIMD register each, so these helpers cost nothing beyond their arithmetic.
+struct Vec3 {
+  double x, y, z;
+};
+RUBBLE_INLINE Vec3 operator+(const Vec3 &a, const Vec3 &b)
+{
+  return {a.x + b.x, a.y + b.y, a.z + b.z};
+}
+RUBBLE_INLINE Vec3 operator-(const Vec3 &a, const Vec3 &b)
+{
+  return {a.x - b.x, a.y - b.y, a.z - b.z};
+}
+RUBBLE_INLINE Vec3 operator*(double s, const Vec3 &a)
+{
+  return {s * a.x, s * a.y, s * a.z};
+}
+RUBBLE_INLINE double dot(const Vec3 &a, const Vec3 &b)
+{
+  return a.x * b.x + a.y * b.y + a.z * b.z;
+}
+RUBBLE_INLINE Vec3 cross(const Vec3 &a, const Vec3 &b)
+{
+  return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
+}
+// lane-wise choice: c ? a : b, component by component (a blend, not a branch)
+RUBBLE_INLINE Vec3 select(bool c, const Vec3 &a, const Vec3 &b)
+{
+  return {c ? a.x : b.x, c ? a.y : b.y, c ? a.z : b.z};
+}
 
 inline double dot3(const double *a, const double *b)
 {
   return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
-inline void cross3(const double *a, const double *b, double *c)
-{
-  c[0] = a[1] * b[2] - a[2] * b[1];
-  c[1] = a[2] * b[0] - a[0] * b[2];
-  c[2] = a[0] * b[1] - a[1] * b[0];
-}
-inline double len3(const double *a)
-{
-  return std::sqrt(dot3(a, a));
-}
-inline void scale3(double s, double *a)
-{
-  a[0] *= s;
-  a[1] *= s;
-  a[2] *= s;
-}
-inline void zero3(double *a)
-{
-  a[0] = a[1] = a[2] = 0.0;
 }
 
 // ---------------------------------------------------------------------- history layout
@@ -95,10 +118,33 @@ struct Params {
   }
 };
 
+// The coefficients one contact evaluation reads, as plain numbers (one value per SIMD lane in
+// the batched loop). `roll` is 1 when the type pair has rolling and twisting resistance and 0
+// otherwise: it multiplies the time step of those springs, so that a pair without them (beta = 0)
+// evaluated by the rolling kernel keeps both springs at zero, as if they were skipped.
+struct Coeffs {
+  double kn, ks, inv_ks, gn_sqrtk, gs_sqrtk, mu_s, beta, coh, mu_r, mu_t, roll;
+};
+
+inline Coeffs coeffs_of(const Params &p)
+{
+  return {p.kn,   p.ks,   1.0 / p.ks, p.gn_sqrtk, p.gs_sqrtk,          p.mu_s,
+          p.beta, p.coh,  p.mu_r,     p.mu_t,     p.rolling ? 1.0 : 0.0};
+}
+
 // ---------------------------------------------------------------------- geometry
 
+// One contact as the laws see it, in the canonical orientation a -> b.
+struct ContactState {
+  Vec3 dx;                   // x_b - x_a
+  double rsq;                // |dx|^2
+  double ra, rb, ma, mb;     // radii and masses
+  Vec3 dv;                   // v_b - v_a
+  Vec3 wa, wb;               // angular velocities
+};
+
 struct Geometry {
-  double n[3];        // unit normal from a to b
+  Vec3 n;             // unit normal from a to b
   double d;           // centre distance
   double delta;       // overlap r_a + r_b - d (> 0 in contact)
   double R;           // effective radius r_a r_b / (r_a + r_b)
@@ -106,36 +152,27 @@ struct Geometry {
   double mstar;       // reduced mass
 };
 
-inline void contact_geometry(const double *xa, const double *xb, double ra, double rb, double ma,
-                             double mb, Geometry &__restrict g)
+RUBBLE_INLINE Geometry contact_geometry(const ContactState &c)
 {
-  const double dx[3] = {xb[0] - xa[0], xb[1] - xa[1], xb[2] - xa[2]};
-  g.d = len3(dx);
+  Geometry g;
+  g.d = std::sqrt(c.rsq);
   const double inv = 1.0 / g.d;
-  g.n[0] = dx[0] * inv;
-  g.n[1] = dx[1] * inv;
-  g.n[2] = dx[2] * inv;
-  g.delta = ra + rb - g.d;
+  g.n = inv * c.dx;
+  g.delta = c.ra + c.rb - g.d;
   // one division for both reduced quantities
-  const double q = 1.0 / ((ra + rb) * (ma + mb));
-  g.R = ra * rb * (ma + mb) * q;
+  const double q = 1.0 / ((c.ra + c.rb) * (c.ma + c.mb));
+  g.R = c.ra * c.rb * (c.ma + c.mb) * q;
   // The contact point sits on the radical plane of the two spheres.
-  g.la = 0.5 * (ra * ra - rb * rb + g.d * g.d) * inv;
+  g.la = 0.5 * (c.ra * c.ra - c.rb * c.rb + g.d * g.d) * inv;
   g.lb = g.d - g.la;
-  g.mstar = ma * mb * (ra + rb) * q;
+  g.mstar = c.ma * c.mb * (c.ra + c.rb) * q;
+  return g;
 }
 
 // Velocity of b relative to a at the contact point: u = v_b - v_a - (l_b w_b + l_a w_a) x n.
-inline void contact_velocity(const Geometry &g, const double *va, const double *vb,
-                             const double *wa, const double *wb, double *u)
+RUBBLE_INLINE Vec3 contact_velocity(const Geometry &g, const ContactState &c)
 {
-  const double s[3] = {g.lb * wb[0] + g.la * wa[0], g.lb * wb[1] + g.la * wa[1],
-                       g.lb * wb[2] + g.la * wa[2]};
-  double sxn[3];
-  cross3(s, g.n, sxn);
-  u[0] = vb[0] - va[0] - sxn[0];
-  u[1] = vb[1] - va[1] - sxn[1];
-  u[2] = vb[2] - va[2] - sxn[2];
+  return c.dv - cross(g.lb * c.wb + g.la * c.wa, g.n);
 }
 
 // ---------------------------------------------------------------------- laws
@@ -150,136 +187,79 @@ inline double normal_force(double kn, double cn, double delta, double un)
 // restore its length, and turn it with the pair's mean spin about n by the angle phi. Keeping the
 // length makes a rigid rotation of the pair load nothing (objectivity). A vector that is (almost)
 // parallel to n has no defined tangential direction and is dropped.
-inline void transport_spring(double *s, const double *n, double phi)
+RUBBLE_INLINE Vec3 transport_spring(const Vec3 &s, const Vec3 &n, double phi)
 {
-  const double s2 = dot3(s, s);
-  if (s2 == 0.0) return;
-  const double sn = dot3(s, n);
-  double p[3] = {s[0] - sn * n[0], s[1] - sn * n[1], s[2] - sn * n[2]};
-  double nxp[3];
-  cross3(n, p, nxp);
-  p[0] += phi * nxp[0];
-  p[1] += phi * nxp[1];
-  p[2] += phi * nxp[2];
+  const double s2 = dot(s, s);
+  const double sn = dot(s, n);
+  Vec3 p = s - sn * n;
+  p = p + phi * cross(n, p);
   // |p|^2 = (s2 - sn^2)(1 + phi^2): the factor restoring the length is known in closed form.
   // For the small turns of one time step its series to second order is exact to O(x^2) with
   // x = sn^2/s2 + phi^2 (< 1e-5 here, so the relative error per step stays below ~1e-15); larger
   // turns take the exact square root.
-  const double c = sn * sn / s2;
+  const bool live = s2 > 0.0;    // a zero spring stays zero
+  const double c = sn * sn / (live ? s2 : 1.0);
   const double x = c + phi * phi;
-  double f;
-  if (x < 1.0e-5) {
-    f = 1.0 + 0.5 * c - 0.5 * phi * phi + 0.375 * c * c - 0.25 * c * phi * phi +
-        0.375 * phi * phi * phi * phi;
-  } else {
-    const double p2 = dot3(p, p);
-    // Relative tolerance: forces in SI scenes span 1e-3..1e8 N, so no absolute threshold fits.
-    if (p2 <= 1.0e-24 * s2) {
-      zero3(s);
-      return;
-    }
-    f = std::sqrt(s2 / p2);
-  }
-  s[0] = p[0] * f;
-  s[1] = p[1] * f;
-  s[2] = p[2] * f;
+  const double series = 1.0 + 0.5 * c - 0.5 * phi * phi + 0.375 * c * c - 0.25 * c * phi * phi +
+      0.375 * phi * phi * phi * phi;
+  const double p2 = dot(p, p);
+  // Relative tolerance: forces in SI scenes span 1e-3..1e8 N, so no absolute threshold fits.
+  const bool vanish = p2 <= 1.0e-24 * s2;
+  const double exact = std::sqrt((live ? s2 : 1.0) / (vanish ? 1.0 : p2));
+  const double f = x < 1.0e-5 ? series : (vanish ? 0.0 : exact);
+  return live ? f * p : s;
 }
 
-// Stick-slip friction (SPEC 2, item 2). spring = delta_S already transported; it is advanced by
-// u_S dt, the force k_S delta_S + C_S u_S is capped at `cap` = mu_S |F_N|, and on sliding the
-// spring is truncated to |k_S delta_S| = cap along the force. Returns true when sliding.
-inline bool sliding_force(double ks, double cs, double cap, const double *us, double dt,
-                          bool advance, double *spring, double *f)
+// Stick-slip friction (SPEC 2, item 2). `spring` = delta_S already transported; it is advanced by
+// u_S dt (dt = 0: read only), the force k_S delta_S + C_S u_S is capped at `cap` = mu_S |F_N|, and
+// on sliding the spring is truncated to |k_S delta_S| = cap along the force. Returns true when
+// sliding.
+RUBBLE_INLINE bool sliding_force(const Coeffs &p, double cs, double cap, const Vec3 &us,
+                                 double dt, Vec3 &spring, Vec3 &f)
 {
-  double sp[3] = {spring[0], spring[1], spring[2]};
-  if (advance) {
-    sp[0] += us[0] * dt;
-    sp[1] += us[1] * dt;
-    sp[2] += us[2] * dt;
-  }
-  f[0] = ks * sp[0] + cs * us[0];
-  f[1] = ks * sp[1] + cs * us[1];
-  f[2] = ks * sp[2] + cs * us[2];
-  const double f2 = dot3(f, f);
-  bool slide = false;
-  if (f2 > cap * cap) {
-    slide = true;
-    if (cap > 0.0) {
-      const double s = cap / std::sqrt(f2);
-      scale3(s, f);
-      const double q = 1.0 / ks;
-      sp[0] = f[0] * q;
-      sp[1] = f[1] * q;
-      sp[2] = f[2] * q;
-    } else {
-      zero3(f);
-      zero3(sp);
-    }
-  }
-  if (advance) {
-    spring[0] = sp[0];
-    spring[1] = sp[1];
-    spring[2] = sp[2];
-  }
+  const Vec3 sp = spring + dt * us;
+  const Vec3 ftrial = p.ks * sp + cs * us;
+  const double f2 = dot(ftrial, ftrial);
+  const bool slide = f2 > cap * cap;
+  // on the cap: scale the force onto it (a zero cap leaves no force and no spring)
+  const Vec3 zero = {0.0, 0.0, 0.0};
+  const Vec3 fcap = select(cap > 0.0, (cap / std::sqrt(slide ? f2 : 1.0)) * ftrial, zero);
+  f = select(slide, fcap, ftrial);
+  spring = select(slide, p.inv_ks * fcap, sp);
   return slide;
 }
 
 // Rolling spring-dashpot-slider (SPEC 2, item 3): M = k_R delta_R + C_R w_R while
 // |k_R delta_R| < M_max; at the limit M = M_max delta_R/|delta_R| and the spring stops growing.
 // Returns true when the limit is active. The moment acts on a (b receives -M).
-inline bool rolling_moment(double kr, double cr, double mmax, const double *wr, double dt,
-                           bool advance, double *spring, double *m)
+RUBBLE_INLINE bool rolling_moment(double kr, double cr, double mmax, const Vec3 &wr, double dt,
+                                  Vec3 &spring, Vec3 &m)
 {
-  double sp[3] = {spring[0], spring[1], spring[2]};
-  if (advance) {
-    sp[0] += wr[0] * dt;
-    sp[1] += wr[1] * dt;
-    sp[2] += wr[2] * dt;
-  }
-  bool cap = false;
-  const double ksp2 = kr * kr * dot3(sp, sp);
-  if (ksp2 >= mmax * mmax && ksp2 > 0.0) {
-    cap = true;
-    const double s = mmax / std::sqrt(ksp2);    // truncate: |k_R delta_R| = M_max
-    scale3(s, sp);
-    m[0] = kr * sp[0];
-    m[1] = kr * sp[1];
-    m[2] = kr * sp[2];
-  } else {
-    m[0] = kr * sp[0] + cr * wr[0];
-    m[1] = kr * sp[1] + cr * wr[1];
-    m[2] = kr * sp[2] + cr * wr[2];
-  }
-  if (advance) {
-    spring[0] = sp[0];
-    spring[1] = sp[1];
-    spring[2] = sp[2];
-  }
+  const Vec3 sp = spring + dt * wr;
+  const double ksp2 = kr * kr * dot(sp, sp);
+  const bool cap = ksp2 >= mmax * mmax && ksp2 > 0.0;
+  // truncate: |k_R delta_R| = M_max
+  const Vec3 spcap = (mmax / std::sqrt(cap ? ksp2 : 1.0)) * sp;
+  spring = select(cap, spcap, sp);
+  m = select(cap, kr * spcap, kr * sp + cr * wr);
   return cap;
 }
 
 // Twisting spring-dashpot-slider (SPEC 2, item 4) about n, scalar form: returns the moment
-// component along n on a; `angle` is delta_T.
-inline double twisting_moment(double kt, double ct, double mmax, double wt, double dt, bool advance,
-                              double &angle, bool &cap)
+// component along n on a; `angle` is delta_T, advanced by wt dt (dt = 0: read only).
+RUBBLE_INLINE double twisting_moment(double kt, double ct, double mmax, double wt, double dt,
+                                     double &angle, bool &cap)
 {
-  double th = advance ? angle + wt * dt : angle;
-  double m;
-  if (std::fabs(kt * th) >= mmax && th != 0.0) {
-    cap = true;
-    th = std::copysign(mmax / kt, th);
-    m = kt * th;
-  } else {
-    cap = false;
-    m = kt * th + ct * wt;
-  }
-  if (advance) angle = th;
-  return m;
+  const double th = angle + wt * dt;
+  cap = std::fabs(kt * th) >= mmax && th != 0.0;
+  const double thcap = std::copysign(mmax / (cap ? kt : 1.0), th);
+  angle = cap ? thcap : th;
+  return cap ? kt * thcap : kt * th + ct * wt;
 }
 
 // Cohesive force magnitude (SPEC 2, item 5): c A_eff with A_eff = 4 (beta R)^2, towards b,
 // only while in contact.
-inline double cohesion_area(double beta, double R)
+RUBBLE_INLINE double cohesion_area(double beta, double R)
 {
   const double br = beta * R;
   return 4.0 * br * br;
@@ -300,44 +280,40 @@ inline double spring_energy(const Params &p, double ra, double rb, const double 
 
 // ---------------------------------------------------------------------- one whole contact
 
-struct Result {
-  double f[3];         // total contact force on a
-  double ta[3];        // torque on a (lever arm + rolling + twisting)
-  double tb[3];        // torque on b
-  double fn;           // spring-dashpot normal force, compressive positive (= -F_N . n)
-  double fn_total;     // fn minus cohesion: total normal force, compressive positive
-  double ft[3];        // tangential force on a
-  double mr[3];        // rolling moment on a
-  double mt[3];        // twisting moment on a
-  double area;         // A_eff
-  double energy;       // elastic energy of the springs minus the cohesion work c A_eff delta
-  int flags;           // CapFlag bits
+struct Springs {
+  Vec3 slide;      // delta_S
+  Vec3 roll;       // delta_R
+  double twist;    // delta_T
 };
 
-// Evaluate one contact in the canonical orientation a -> b. `hist` (NHIST doubles) holds the
-// springs; with advance = false (setup of a run) the springs are read but not changed.
-#if defined(__GNUC__)
-#define RUBBLE_HOT_INLINE inline __attribute__((always_inline))
-#else
-#define RUBBLE_HOT_INLINE inline
-#endif
+struct Result {
+  Vec3 f;              // total contact force on a
+  Vec3 ta;             // torque on a (lever arm + rolling + twisting)
+  Vec3 tb;             // torque on b
+  double fn;           // spring-dashpot normal force, compressive positive (= -F_N . n)
+  double fn_total;     // fn minus cohesion: total normal force, compressive positive
+  Vec3 ft;             // tangential force on a
+  Vec3 mr;             // rolling moment on a
+  Vec3 mt;             // twisting moment on a
+  double area;         // A_eff
+  double energy;       // elastic energy of the springs minus the cohesion work c A_eff delta
+  bool slide, roll, twist;    // which caps are active
+};
 
-RUBBLE_HOT_INLINE void evaluate_contact(const Params &p, const Geometry &g, const double *va_in,
-                             const double *vb_in, const double *wa_in, const double *wb_in,
-                             double dt, bool advance, double *__restrict hist,
-                             Result &__restrict r, bool want_energy = true)
+// Evaluate one contact in the canonical orientation a -> b. `h` holds the springs; with
+// ADVANCE = false (setup of a run) they are read but not changed. ROLLING = false skips rolling,
+// twisting and cohesion (all type pairs have beta = 0), COHESIVE = false skips cohesion;
+// ENERGY = false leaves r.energy unset. (The switches are template arguments rather than
+// run-time flags so that the batched loop holds no branch on them.)
+template <bool ROLLING, bool COHESIVE, bool ADVANCE, bool ENERGY>
+RUBBLE_INLINE void evaluate_contact(const Coeffs &p, const ContactState &c, double dt, Springs &h,
+                                    Geometry &g, Result &r)
 {
-  // Local copies: the outputs below are doubles too, and without them the compiler would have
-  // to assume every store may change the inputs and reload them.
-  const double va[3] = {va_in[0], va_in[1], va_in[2]};
-  const double vb[3] = {vb_in[0], vb_in[1], vb_in[2]};
-  const double wa[3] = {wa_in[0], wa_in[1], wa_in[2]};
-  const double wb[3] = {wb_in[0], wb_in[1], wb_in[2]};
-  const double *n = g.n;
-  double u[3];
-  contact_velocity(g, va, vb, wa, wb, u);
-  const double un = dot3(u, n);
-  const double us[3] = {u[0] - un * n[0], u[1] - un * n[1], u[2] - un * n[2]};
+  g = contact_geometry(c);
+  const Vec3 &n = g.n;
+  const Vec3 u = contact_velocity(g, c);
+  const double un = dot(u, n);
+  const Vec3 us = u - un * n;
 
   const double sqm = std::sqrt(g.mstar);
   const double cn = p.gn_sqrtk * sqm;
@@ -346,78 +322,66 @@ RUBBLE_HOT_INLINE void evaluate_contact(const Params &p, const Geometry &g, cons
   const double fnn = normal_force(p.kn, cn, g.delta, un);    // along n, on a
   const double fabs_n = std::fabs(fnn);
   r.fn = -fnn;
-  r.flags = 0;
 
   // Mean spin of the pair about n turns the stored springs with the contact.
-  const double phi = advance ? 0.5 * (dot3(wa, n) + dot3(wb, n)) * dt : 0.0;
+  const double dta = ADVANCE ? dt : 0.0;
+  const double phi = 0.5 * (dot(c.wa, n) + dot(c.wb, n)) * dta;
 
-  double *sslide = hist + H_SLIDE;
-  if (advance) transport_spring(sslide, n, phi);
-  if (sliding_force(p.ks, cs, p.mu_s * fabs_n, us, dt, advance, sslide, r.ft))
-    r.flags |= CAP_SLIDE;
+  const Springs old = h;
+  if (ADVANCE) h.slide = transport_spring(h.slide, n, phi);
+  r.slide = sliding_force(p, cs, p.mu_s * fabs_n, us, dta, h.slide, r.ft);
 
-  r.f[0] = fnn * n[0] + r.ft[0];
-  r.f[1] = fnn * n[1] + r.ft[1];
-  r.f[2] = fnn * n[2] + r.ft[2];
+  r.f = fnn * n + r.ft;
 
   // Tangential force acts at the contact point: lever l_a n for a, -l_b n for b (force -F).
-  double nxf[3];
-  cross3(n, r.ft, nxf);
-  r.ta[0] = g.la * nxf[0];
-  r.ta[1] = g.la * nxf[1];
-  r.ta[2] = g.la * nxf[2];
-  r.tb[0] = g.lb * nxf[0];
-  r.tb[1] = g.lb * nxf[1];
-  r.tb[2] = g.lb * nxf[2];
+  const Vec3 nxf = cross(n, r.ft);
+  r.ta = g.la * nxf;
+  r.tb = g.lb * nxf;
 
-  double e = want_energy ? 0.5 * p.kn * g.delta * g.delta + 0.5 * p.ks * dot3(sslide, sslide)
-                         : 0.0;
-  zero3(r.mr);
-  zero3(r.mt);
+  // The energy of a step that does not advance is that of the springs as stored.
+  if (ENERGY) {
+    const Vec3 se = ADVANCE ? h.slide : old.slide;
+    r.energy = 0.5 * p.kn * g.delta * g.delta + 0.5 * p.ks * dot(se, se);
+  }
+  r.mr = {0.0, 0.0, 0.0};
+  r.mt = {0.0, 0.0, 0.0};
   r.area = 0.0;
+  r.roll = r.twist = false;
 
-  if (p.rolling) {
+  if (ROLLING) {
     const double br = p.beta * g.R;
     const double br2 = br * br;
-    const double wrel[3] = {wb[0] - wa[0], wb[1] - wa[1], wb[2] - wa[2]};
-    const double wn = dot3(wrel, n);
-    const double wr[3] = {wrel[0] - wn * n[0], wrel[1] - wn * n[1], wrel[2] - wn * n[2]};
+    const Vec3 wrel = c.wb - c.wa;
+    const double wn = dot(wrel, n);
+    const Vec3 wr = wrel - wn * n;
+    const double dtr = dta * p.roll;
 
-    double *sroll = hist + H_ROLL;
-    if (advance) transport_spring(sroll, n, phi);
+    if (ADVANCE) h.roll = transport_spring(h.roll, n, phi);
     const double kr = p.kn * br2;
-    if (rolling_moment(kr, cn * br2, p.mu_r * br * fabs_n, wr, dt, advance, sroll, r.mr))
-      r.flags |= CAP_ROLL;
+    r.roll = rolling_moment(kr, cn * br2, p.mu_r * br * fabs_n, wr, dtr, h.roll, r.mr);
 
     const double kt = 2.0 * p.ks * br2;
-    bool tcap = false;
-    const double mtn = twisting_moment(kt, 2.0 * cs * br2, p.mu_t * br * p.mu_s * fabs_n, wn, dt,
-                                       advance, hist[H_TWIST], tcap);
-    if (tcap) r.flags |= CAP_TWIST;
-    r.mt[0] = mtn * n[0];
-    r.mt[1] = mtn * n[1];
-    r.mt[2] = mtn * n[2];
+    const double mtn = twisting_moment(kt, 2.0 * cs * br2, p.mu_t * br * p.mu_s * fabs_n, wn, dtr,
+                                       h.twist, r.twist);
+    r.mt = mtn * n;
 
-    for (int k = 0; k < 3; ++k) {
-      const double m = r.mr[k] + r.mt[k];
-      r.ta[k] += m;
-      r.tb[k] -= m;
+    const Vec3 m = r.mr + r.mt;
+    r.ta = r.ta + m;
+    r.tb = r.tb - m;
+    if (ENERGY) {
+      const Vec3 sr = ADVANCE ? h.roll : old.roll;
+      const double st = ADVANCE ? h.twist : old.twist;
+      r.energy += 0.5 * kr * dot(sr, sr) + 0.5 * kt * st * st;
     }
-    if (want_energy)
-      e += 0.5 * kr * dot3(sroll, sroll) + 0.5 * kt * hist[H_TWIST] * hist[H_TWIST];
-
     r.area = cohesion_area(p.beta, g.R);
   }
   r.fn_total = r.fn;
-  if (p.cohesive) {
+  if (COHESIVE) {
     const double fc = p.coh * r.area;    // towards b: +n on a
-    r.f[0] += fc * n[0];
-    r.f[1] += fc * n[1];
-    r.f[2] += fc * n[2];
+    r.f = r.f + fc * n;
     r.fn_total -= fc;
-    e -= fc * g.delta;
+    if (ENERGY) r.energy -= fc * g.delta;
   }
-  r.energy = e;
 }
 
 }    // namespace RubbleContact

@@ -741,6 +741,14 @@ void PairRubble::contact_loop(bool advance, bool apply, double &maxratio, double
       select_kernel(!advance ? SETUP : ((RECORD || (EVFLAG && eflag_any)) ? DETAILED : STEP));
   double(*col)[BATCH] = batch->col;
   int *bi = batch->i, *bj = batch->j, *be = batch->e;
+  // Local copies of the members: the byte stores into ltouch may alias anything, and would
+  // otherwise make the compiler reload every member after each of them.
+  double *const hist = lhist;
+  unsigned char *const touch = ltouch;
+  const int *const offset = loffset;
+  const Coeffs *const ctab = coeffs;
+  const bool gather_coeffs = !coeffs_uniform;
+  double erased = 0.0;
   double check = 0.0;
 
   int ii = 0, jj = 0;
@@ -757,7 +765,7 @@ void PairRubble::contact_loop(bool advance, bool apply, double &maxratio, double
       const int itype = type[i];
       const int *jlist = firstneigh[i];
       const int jnum = numneigh[i];
-      const int e0 = loffset[ii];
+      const int e0 = offset[ii];
       for (; jj < jnum && nb < BATCH; ++jj) {
         const int j = jlist[jj] & NEIGHMASK;
         const double delx = xi - xf[3 * j];
@@ -767,20 +775,20 @@ void PairRubble::contact_loop(bool advance, bool apply, double &maxratio, double
         const double rj = radius[j];
         const double radsum = ri + rj;
         const int e = e0 + jj;
-        double *h = lhist + (bigint) e * NHIST;
+        double *h = hist + (bigint) e * NHIST;
 
         if (rsq >= radsum * radsum) {
           // Not touching: a contact that existed has just ended; its history is erased.
-          if (ltouch[e]) {
-            ltouch[e] = 0;
+          if (touch[e]) {
+            touch[e] = 0;
             // count each ended contact once: on the processor of its smaller id if it straddles
             if (j < nlocal || itag < tag[j])
-              erased_local += spring_energy(params[itype][type[j]], ri, rj, h);
+              erased += spring_energy(params[itype][type[j]], ri, rj, h);
           }
           continue;
         }
-        if (!ltouch[e]) {
-          ltouch[e] = 1;
+        if (!touch[e]) {
+          touch[e] = 1;
           for (int s = 0; s < NHIST; ++s) h[s] = 0.0;
         }
         if (itag == tag[j])
@@ -806,8 +814,8 @@ void PairRubble::contact_loop(bool advance, bool apply, double &maxratio, double
         col[C_WJZ][k] = wf[3 * j + 2];
         col[C_SIGN][k] = itag < tag[j] ? 1.0 : -1.0;
         for (int s = 0; s < NHIST; ++s) col[C_HIST + s][k] = h[s];
-        if (!coeffs_uniform) {
-          const double *c = &coeffs[itype * ntp + type[j]].kn;
+        if (gather_coeffs) {
+          const double *c = &ctab[itype * ntp + type[j]].kn;
           for (int s = 0; s < C_NGATHER - C_KN; ++s) col[C_KN + s][k] = c[s];
         }
         bi[k] = i;
@@ -827,18 +835,33 @@ void PairRubble::contact_loop(bool advance, bool apply, double &maxratio, double
       for (int k = nb; k < nbpad; ++k) col[c][k] = col[c][nb - 1];
     check += (this->*kernel)(nbpad, dt);
 
-    // ---- scatter
+    // ---- scatter. The force and torque of i are summed in registers while the contacts of one
+    // i follow each other (the same additions in the same order as into memory).
+    int iacc = -1;
+    double fi[3] = {0.0, 0.0, 0.0}, ti[3] = {0.0, 0.0, 0.0};
     for (int k = 0; k < nb; ++k) {
       const int i = bi[k];
       const int j = bj[k];
       const double fx = col[C_FX][k], fy = col[C_FY][k], fz = col[C_FZ][k];
       if (apply) {
-        ff[3 * i] += fx;
-        ff[3 * i + 1] += fy;
-        ff[3 * i + 2] += fz;
-        tf[3 * i] += col[C_TIX][k];
-        tf[3 * i + 1] += col[C_TIY][k];
-        tf[3 * i + 2] += col[C_TIZ][k];
+        if (i != iacc) {
+          if (iacc >= 0)
+            for (int d = 0; d < 3; ++d) {
+              ff[3 * iacc + d] = fi[d];
+              tf[3 * iacc + d] = ti[d];
+            }
+          iacc = i;
+          for (int d = 0; d < 3; ++d) {
+            fi[d] = ff[3 * i + d];
+            ti[d] = tf[3 * i + d];
+          }
+        }
+        fi[0] += fx;
+        fi[1] += fy;
+        fi[2] += fz;
+        ti[0] += col[C_TIX][k];
+        ti[1] += col[C_TIY][k];
+        ti[2] += col[C_TIZ][k];
         if (j < nlocal) {
           ff[3 * j] -= fx;
           ff[3 * j + 1] -= fy;
@@ -849,7 +872,7 @@ void PairRubble::contact_loop(bool advance, bool apply, double &maxratio, double
         }
       }
       if (advance) {
-        double *h = lhist + (bigint) be[k] * NHIST;
+        double *h = hist + (bigint) be[k] * NHIST;
         for (int s = 0; s < NHIST; ++s) h[s] = col[C_HIST + s][k];
       }
 
@@ -906,7 +929,13 @@ void PairRubble::contact_loop(bool advance, bool apply, double &maxratio, double
         records.insert(records.end(), rec, rec + NSTORE);
       }
     }
+    if (iacc >= 0)
+      for (int d = 0; d < 3; ++d) {
+        ff[3 * iacc + d] = fi[d];
+        tf[3 * iacc + d] = ti[d];
+      }
   }
+  erased_local += erased;
   if (!std::isfinite(check)) nonfinite = 1;
 }
 

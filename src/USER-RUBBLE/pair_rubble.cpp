@@ -54,6 +54,7 @@ enum BatchColumn {
   C_TIX, C_TIY, C_TIZ,             // torque on i
   C_TJX, C_TJY, C_TJZ,             // torque on j
   C_DELTA,
+  C_RARE,                          // 1: evaluate again with the exact kernel
   C_ENERGY,                        // only when energy is tallied
   // only when contacts are recorded, canonical orientation (a, b)
   C_NX, C_NY, C_NZ, C_LA, C_FN, C_FN_TOTAL, C_FTX, C_FTY, C_FTZ, C_MRX, C_MRY, C_MRZ,
@@ -79,7 +80,7 @@ PairRubble::PairRubble(LAMMPS *lmp) :
     overlap_warn(0.03), overlap_stop(0.10), dt_warn_steps(30.0), dt_stop_steps(10.0),
     check_every(1), overlap_warned(0), fix_history(nullptr),
     records_at(-1), erased_local(0.0), lhist(nullptr), ltouch(nullptr), loffset(nullptr),
-    list_built(-1), lhist_max(0), loffset_max(0), batch(nullptr), coeffs(nullptr),
+    list_built(-1), lhist_max(0), loffset_max(0), batch(nullptr), rare_batch(nullptr), coeffs(nullptr),
     coeffs_ready(false), coeffs_uniform(false), any_rolling(false), any_cohesive(false)
 {
   single_enable = 0;          // forces depend on contact history
@@ -106,6 +107,7 @@ PairRubble::~PairRubble()
   memory->destroy(ltouch);
   memory->destroy(loffset);
   delete batch;
+  delete rare_batch;
   delete[] coeffs;
   if (modify && modify->get_fix_by_id(HISTORY_ID)) modify->delete_fix(HISTORY_ID);
 }
@@ -584,7 +586,7 @@ namespace {
 // One lane of the batched kernel: contact k of the batch. It is a function of its own so that
 // its locals are introduced by inlining, after the simd loop has been lowered, and become
 // vector registers rather than per-lane arrays in memory.
-template <int ROLLING, int COHESIVE, int MODE>
+template <int ROLLING, int COHESIVE, int MODE, int EXACT>
 RUBBLE_INLINE double evaluate_lane(double (*__restrict col)[BATCH], int k, double dt)
 {
   constexpr bool ADVANCE = MODE != SETUP;
@@ -620,7 +622,7 @@ RUBBLE_INLINE double evaluate_lane(double (*__restrict col)[BATCH], int k, doubl
 
   Geometry g;
   Result r;
-  evaluate_contact<ROLLING != 0, COHESIVE != 0, ADVANCE, DETAIL>(p, c, dt, h, g, r);
+  evaluate_contact<ROLLING != 0, COHESIVE != 0, ADVANCE, DETAIL, EXACT != 0>(p, c, dt, h, g, r);
 
   col[C_HIST + H_SLIDE][k] = h.slide.x;
   col[C_HIST + H_SLIDE + 1][k] = h.slide.y;
@@ -646,6 +648,7 @@ RUBBLE_INLINE double evaluate_lane(double (*__restrict col)[BATCH], int k, doubl
   col[C_TJY][k] = tj.y;
   col[C_TJZ][k] = tj.z;
   col[C_DELTA][k] = g.delta;
+  if (!EXACT) col[C_RARE][k] = r.rare;
 
   if (DETAIL) {
     col[C_ENERGY][k] = r.energy;
@@ -677,13 +680,14 @@ RUBBLE_INLINE double evaluate_lane(double (*__restrict col)[BATCH], int k, doubl
    the sum of all forces and torques (finite unless a contact blew up).
 ------------------------------------------------------------------------- */
 
-template <int ROLLING, int COHESIVE, int MODE>
-double PairRubble::evaluate_batch(int nb, double dt)
+template <int ROLLING, int COHESIVE, int MODE, int EXACT>
+double PairRubble::evaluate_batch(ContactBatch *b, int nb, double dt)
 {
-  double(*__restrict col)[BATCH] = batch->col;
+  double(*__restrict col)[BATCH] = b->col;
   double check = 0.0;
 #pragma omp simd reduction(+ : check)
-  for (int k = 0; k < nb; ++k) check += evaluate_lane<ROLLING, COHESIVE, MODE>(col, k, dt);
+  for (int k = 0; k < nb; ++k)
+    check += evaluate_lane<ROLLING, COHESIVE, MODE, EXACT>(col, k, dt);
   return check;
 }
 
@@ -691,17 +695,24 @@ double PairRubble::evaluate_batch(int nb, double dt)
    the kernel for this scene: rolling/cohesion compiled in only where some type pair has them
 ------------------------------------------------------------------------- */
 
-PairRubble::BatchKernel PairRubble::select_kernel(int mode) const
+PairRubble::BatchKernel PairRubble::select_kernel(int mode, bool exact) const
 {
-  static const BatchKernel table[3][3] = {
-      {&PairRubble::evaluate_batch<0, 0, 0>, &PairRubble::evaluate_batch<0, 0, 1>,
-       &PairRubble::evaluate_batch<0, 0, 2>},
-      {&PairRubble::evaluate_batch<1, 0, 0>, &PairRubble::evaluate_batch<1, 0, 1>,
-       &PairRubble::evaluate_batch<1, 0, 2>},
-      {&PairRubble::evaluate_batch<1, 1, 0>, &PairRubble::evaluate_batch<1, 1, 1>,
-       &PairRubble::evaluate_batch<1, 1, 2>}};
+  // (SETUP does not advance the springs, so it never needs the exact kernel)
+  static const BatchKernel fast[3][3] = {
+      {&PairRubble::evaluate_batch<0, 0, STEP, 0>, &PairRubble::evaluate_batch<0, 0, DETAILED, 0>,
+       &PairRubble::evaluate_batch<0, 0, SETUP, 0>},
+      {&PairRubble::evaluate_batch<1, 0, STEP, 0>, &PairRubble::evaluate_batch<1, 0, DETAILED, 0>,
+       &PairRubble::evaluate_batch<1, 0, SETUP, 0>},
+      {&PairRubble::evaluate_batch<1, 1, STEP, 0>, &PairRubble::evaluate_batch<1, 1, DETAILED, 0>,
+       &PairRubble::evaluate_batch<1, 1, SETUP, 0>}};
+  static const BatchKernel full[3][2] = {
+      {&PairRubble::evaluate_batch<0, 0, STEP, 1>, &PairRubble::evaluate_batch<0, 0, DETAILED, 1>},
+      {&PairRubble::evaluate_batch<1, 0, STEP, 1>, &PairRubble::evaluate_batch<1, 0, DETAILED, 1>},
+      {&PairRubble::evaluate_batch<1, 1, STEP, 1>,
+       &PairRubble::evaluate_batch<1, 1, DETAILED, 1>}};
   const int kind = any_cohesive ? 2 : (any_rolling ? 1 : 0);
-  return table[kind][mode];
+  if (!exact) return fast[kind][mode];
+  return mode == SETUP ? nullptr : full[kind][mode];
 }
 
 /* ----------------------------------------------------------------------
@@ -737,8 +748,9 @@ void PairRubble::contact_loop(bool advance, bool apply, double &maxratio, double
   const int *numneigh = list->numneigh;
   int **firstneigh = list->firstneigh;
 
-  const BatchKernel kernel =
-      select_kernel(!advance ? SETUP : ((RECORD || (EVFLAG && eflag_any)) ? DETAILED : STEP));
+  const int mode = !advance ? SETUP : ((RECORD || (EVFLAG && eflag_any)) ? DETAILED : STEP);
+  const BatchKernel kernel = select_kernel(mode, false);
+  const BatchKernel exact_kernel = select_kernel(mode, true);
   double(*col)[BATCH] = batch->col;
   int *bi = batch->i, *bj = batch->j, *be = batch->e;
   // Local copies of the members: the byte stores into ltouch may alias anything, and would
@@ -833,7 +845,34 @@ void PairRubble::contact_loop(bool advance, bool apply, double &maxratio, double
     const int nbpad = (nb + 7) & ~7;
     for (int c = 0; c < C_NGATHER; ++c)
       for (int k = nb; k < nbpad; ++k) col[c][k] = col[c][nb - 1];
-    check += (this->*kernel)(nbpad, dt);
+    check += (this->*kernel)(batch, nbpad, dt);
+
+    // ---- the few contacts the fast kernel flagged (a spring turned by more than ~3 mrad in
+    // the step, an extreme spring length) are evaluated again by the exact kernel, from the
+    // springs as stored (the working copy is written only in the scatter below)
+    double nrare = 0.0;
+    for (int k = 0; k < nb; ++k) nrare += col[C_RARE][k];
+    if (nrare > 0.0 && exact_kernel) {
+      if (!rare_batch) rare_batch = new ContactBatch;
+      double(*rc)[BATCH] = rare_batch->col;
+      int m = 0;
+      for (int k = 0; k < nb; ++k) {
+        if (col[C_RARE][k] == 0.0) continue;
+        for (int c = 0; c < C_NGATHER; ++c) rc[c][m] = col[c][k];
+        const double *h = hist + (bigint) be[k] * NHIST;
+        for (int s = 0; s < NHIST; ++s) rc[C_HIST + s][m] = h[s];
+        rare_batch->i[m++] = k;
+      }
+      const int mpad = (m + 7) & ~7;
+      for (int c = 0; c < C_NGATHER; ++c)
+        for (int q = m; q < mpad; ++q) rc[c][q] = rc[c][m - 1];
+      check += (this->*exact_kernel)(rare_batch, mpad, dt);
+      for (int q = 0; q < m; ++q) {
+        const int k = rare_batch->i[q];
+        for (int s = 0; s < NHIST; ++s) col[C_HIST + s][k] = rc[C_HIST + s][q];
+        for (int c = C_NGATHER; c < NCOLUMN; ++c) col[c][k] = rc[c][q];
+      }
+    }
 
     // ---- scatter. The force and torque of i are summed in registers while the contacts of one
     // i follow each other (the same additions in the same order as into memory).

@@ -90,15 +90,16 @@ class PairRubble : public Pair {
   // history back.
   struct ContactBatch;
   ContactBatch *batch;
+  ContactBatch *rare_batch;         // contacts the fast kernel flagged, for the exact kernel
   RubbleContact::Coeffs *coeffs;    // per type pair, [itype * (ntypes + 1) + jtype]
   bool coeffs_ready;                // set up for this run
   bool coeffs_uniform;              // all type pairs alike: the batch columns are filled once
   bool any_rolling, any_cohesive;   // which kernel the scene needs
   void prepare_coeffs();
-  template <int ROLLING, int COHESIVE, int MODE>
-  double evaluate_batch(int nb, double dt);
-  using BatchKernel = double (PairRubble::*)(int, double);
-  BatchKernel select_kernel(int mode) const;
+  template <int ROLLING, int COHESIVE, int MODE, int EXACT>
+  double evaluate_batch(ContactBatch *b, int nb, double dt);
+  using BatchKernel = double (PairRubble::*)(ContactBatch *, int, double);
+  BatchKernel select_kernel(int mode, bool exact) const;
 
  public:
   void store_from_working();

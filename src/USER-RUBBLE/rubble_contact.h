@@ -156,11 +156,13 @@ RUBBLE_INLINE Geometry contact_geometry(const ContactState &c)
 {
   Geometry g;
   g.d = std::sqrt(c.rsq);
-  const double inv = 1.0 / g.d;
-  g.n = inv * c.dx;
   g.delta = c.ra + c.rb - g.d;
-  // one division for both reduced quantities
-  const double q = 1.0 / ((c.ra + c.rb) * (c.ma + c.mb));
+  // one division for 1/d and for both reduced quantities
+  const double sums = (c.ra + c.rb) * (c.ma + c.mb);
+  const double t = 1.0 / (g.d * sums);
+  const double inv = t * sums;
+  const double q = t * g.d;
+  g.n = inv * c.dx;
   g.R = c.ra * c.rb * (c.ma + c.mb) * q;
   // The contact point sits on the radical plane of the two spheres.
   g.la = 0.5 * (c.ra * c.ra - c.rb * c.rb + g.d * g.d) * inv;
@@ -187,27 +189,56 @@ inline double normal_force(double kn, double cn, double delta, double un)
 // restore its length, and turn it with the pair's mean spin about n by the angle phi. Keeping the
 // length makes a rigid rotation of the pair load nothing (objectivity). A vector that is (almost)
 // parallel to n has no defined tangential direction and is dropped.
-RUBBLE_INLINE Vec3 transport_spring(const Vec3 &s, const Vec3 &n, double phi)
+//
+// |p|^2 = (s2 - sn^2)(1 + phi^2): the factor restoring the length is known in closed form. For
+// the small turns of one time step its series to second order is exact to O(x^2) with
+// x = sn^2/s2 + phi^2 (< 1e-5 here, so the relative error per step stays below ~1e-15); larger
+// turns take the exact square root. The common case costs no division: `inv_s2` is 1/s2 (from a
+// reciprocal the caller shares between springs) and `large` is set to 1 for a turn the series
+// does not cover. EXACT = false returns the series for every turn (the caller evaluates the
+// contacts with `large` set again with EXACT = true, which divides and takes the exact factor).
+// The flags are doubles (0 or 1) rather than bools: the vectoriser then keeps every lane-wise
+// condition in one mask width.
+template <bool EXACT>
+RUBBLE_INLINE Vec3 transport_spring(const Vec3 &s, const Vec3 &n, double phi, double inv_s2,
+                                    double &large)
 {
   const double s2 = dot(s, s);
   const double sn = dot(s, n);
   Vec3 p = s - sn * n;
   p = p + phi * cross(n, p);
-  // |p|^2 = (s2 - sn^2)(1 + phi^2): the factor restoring the length is known in closed form.
-  // For the small turns of one time step its series to second order is exact to O(x^2) with
-  // x = sn^2/s2 + phi^2 (< 1e-5 here, so the relative error per step stays below ~1e-15); larger
-  // turns take the exact square root.
   const bool live = s2 > 0.0;    // a zero spring stays zero
-  const double c = sn * sn / (live ? s2 : 1.0);
+  const double c = EXACT ? sn * sn / (live ? s2 : 1.0) : sn * sn * inv_s2;
   const double x = c + phi * phi;
+  const bool beyond = live && !(x < 1.0e-5);
+  large = beyond ? 1.0 : 0.0;
   const double series = 1.0 + 0.5 * c - 0.5 * phi * phi + 0.375 * c * c - 0.25 * c * phi * phi +
       0.375 * phi * phi * phi * phi;
-  const double p2 = dot(p, p);
-  // Relative tolerance: forces in SI scenes span 1e-3..1e8 N, so no absolute threshold fits.
-  const bool vanish = p2 <= 1.0e-24 * s2;
-  const double exact = std::sqrt((live ? s2 : 1.0) / (vanish ? 1.0 : p2));
-  const double f = x < 1.0e-5 ? series : (vanish ? 0.0 : exact);
+  double f = series;
+  if (EXACT) {
+    const double p2 = dot(p, p);
+    // Relative tolerance: forces in SI scenes span 1e-3..1e8 N, so no absolute threshold fits.
+    const bool vanish = p2 <= 1.0e-24 * s2;
+    const double exact = std::sqrt((live ? s2 : 1.0) / (vanish ? 1.0 : p2));
+    f = beyond ? (vanish ? 0.0 : exact) : series;
+  }
   return live ? f * p : s;
+}
+
+// Reciprocals of two squared spring lengths from one division (a zero length counts as 1, its
+// spring stays zero). `unsafe` is set to 1 when a length lies outside [1e-75, 1e75], where the
+// product could leave the range of doubles; the caller then divides separately (EXACT above).
+RUBBLE_INLINE void spring_reciprocals(double a2, double b2, double &inv_a2, double &inv_b2,
+                                      double &unsafe)
+{
+  const double a = a2 > 0.0 ? a2 : 1.0;
+  const double b = b2 > 0.0 ? b2 : 1.0;
+  const double lo = a < b ? a : b, hi = a < b ? b : a;
+  const bool safe = lo > 1.0e-150 && hi < 1.0e150;
+  unsafe = safe ? 0.0 : 1.0;
+  const double t = 1.0 / (safe ? a * b : 1.0);
+  inv_a2 = t * b;
+  inv_b2 = t * a;
 }
 
 // Stick-slip friction (SPEC 2, item 2). `spring` = delta_S already transported; it is advanced by
@@ -298,14 +329,17 @@ struct Result {
   double area;         // A_eff
   double energy;       // elastic energy of the springs minus the cohesion work c A_eff delta
   bool slide, roll, twist;    // which caps are active
+  double rare;                // > 0: EXACT = false could not evaluate this contact exactly
 };
 
 // Evaluate one contact in the canonical orientation a -> b. `h` holds the springs; with
 // ADVANCE = false (setup of a run) they are read but not changed. ROLLING = false skips rolling,
 // twisting and cohesion (all type pairs have beta = 0), COHESIVE = false skips cohesion;
-// ENERGY = false leaves r.energy unset. (The switches are template arguments rather than
-// run-time flags so that the batched loop holds no branch on them.)
-template <bool ROLLING, bool COHESIVE, bool ADVANCE, bool ENERGY>
+// ENERGY = false leaves r.energy unset. EXACT = false is the division-sparing form: it sets
+// r.rare for a contact it cannot evaluate exactly (a large turn of a spring, an extreme spring
+// length), and such a contact must be evaluated again with EXACT = true. (The switches are
+// template arguments rather than run-time flags so that the batched loop holds no branch.)
+template <bool ROLLING, bool COHESIVE, bool ADVANCE, bool ENERGY, bool EXACT>
 RUBBLE_INLINE void evaluate_contact(const Coeffs &p, const ContactState &c, double dt, Springs &h,
                                     Geometry &g, Result &r)
 {
@@ -328,7 +362,19 @@ RUBBLE_INLINE void evaluate_contact(const Coeffs &p, const ContactState &c, doub
   const double phi = 0.5 * (dot(c.wa, n) + dot(c.wb, n)) * dta;
 
   const Springs old = h;
-  if (ADVANCE) h.slide = transport_spring(h.slide, n, phi);
+  double inv_s2 = 0.0, inv_r2 = 0.0, unsafe = 0.0;
+  if (ADVANCE && !EXACT) {
+    const double s2 = dot(h.slide, h.slide);
+    if (ROLLING) {
+      spring_reciprocals(s2, dot(h.roll, h.roll), inv_s2, inv_r2, unsafe);
+    } else {
+      const double a = s2 > 0.0 ? s2 : 1.0;
+      unsafe = (a > 1.0e-300 && a < 1.0e300) ? 0.0 : 1.0;
+      inv_s2 = 1.0 / a;
+    }
+  }
+  double large_s = 0.0, large_r = 0.0;
+  if (ADVANCE) h.slide = transport_spring<EXACT>(h.slide, n, phi, inv_s2, large_s);
   r.slide = sliding_force(p, cs, p.mu_s * fabs_n, us, dta, h.slide, r.ft);
 
   r.f = fnn * n + r.ft;
@@ -356,7 +402,7 @@ RUBBLE_INLINE void evaluate_contact(const Coeffs &p, const ContactState &c, doub
     const Vec3 wr = wrel - wn * n;
     const double dtr = dta * p.roll;
 
-    if (ADVANCE) h.roll = transport_spring(h.roll, n, phi);
+    if (ADVANCE) h.roll = transport_spring<EXACT>(h.roll, n, phi, inv_r2, large_r);
     const double kr = p.kn * br2;
     r.roll = rolling_moment(kr, cn * br2, p.mu_r * br * fabs_n, wr, dtr, h.roll, r.mr);
 
@@ -375,6 +421,7 @@ RUBBLE_INLINE void evaluate_contact(const Coeffs &p, const ContactState &c, doub
     }
     r.area = cohesion_area(p.beta, g.R);
   }
+  r.rare = EXACT ? 0.0 : large_s + large_r + unsafe;
   r.fn_total = r.fn;
   if (COHESIVE) {
     const double fc = p.coh * r.area;    // towards b: +n on a

@@ -765,16 +765,15 @@ void PairRubble::contact_loop(bool advance, bool apply, double &maxratio, double
 
   int ii = 0, jj = 0;
   while (ii < inum) {
-    // ---- gather the next touching pairs; not touching: end a contact that existed
+    // ---- find the next touching pairs. Whether a pair touches is close to a coin toss in a
+    // dense packing, so it does not steer a branch: each pair is written into the next slot,
+    // which is kept (nb advances) only if the pair touches. Only a contact that begins or ends
+    // branches (not touching: end a contact that existed).
     int nb = 0;
     while (ii < inum) {
       const int i = ilist[ii];
       const double xi = xf[3 * i], yi = xf[3 * i + 1], zi = xf[3 * i + 2];
-      const double ri = radius[i], mi = rmass[i];
-      const double vxi = vf[3 * i], vyi = vf[3 * i + 1], vzi = vf[3 * i + 2];
-      const double wxi = wf[3 * i], wyi = wf[3 * i + 1], wzi = wf[3 * i + 2];
-      const tagint itag = tag[i];
-      const int itype = type[i];
+      const double ri = radius[i];
       const int *jlist = firstneigh[i];
       const int jnum = numneigh[i];
       const int e0 = offset[ii];
@@ -787,58 +786,64 @@ void PairRubble::contact_loop(bool advance, bool apply, double &maxratio, double
         const double rj = radius[j];
         const double radsum = ri + rj;
         const int e = e0 + jj;
-        double *h = hist + (bigint) e * NHIST;
-
-        if (rsq >= radsum * radsum) {
-          // Not touching: a contact that existed has just ended; its history is erased.
-          if (touch[e]) {
+        const bool touching = rsq < radsum * radsum;
+        if (touching != (touch[e] != 0)) {
+          double *h = hist + (bigint) e * NHIST;
+          if (touching) {
+            touch[e] = 1;
+            for (int s = 0; s < NHIST; ++s) h[s] = 0.0;
+          } else {
+            // the contact has just ended; its history is erased. Count it once: on the
+            // processor of its smaller id if it straddles two.
             touch[e] = 0;
-            // count each ended contact once: on the processor of its smaller id if it straddles
-            if (j < nlocal || itag < tag[j])
-              erased += spring_energy(params[itype][type[j]], ri, rj, h);
+            if (j < nlocal || tag[i] < tag[j])
+              erased += spring_energy(params[type[i]][type[j]], ri, rj, h);
           }
-          continue;
         }
-        if (!touch[e]) {
-          touch[e] = 1;
-          for (int s = 0; s < NHIST; ++s) h[s] = 0.0;
-        }
-        if (itag == tag[j])
-          error->one(FLERR, "pair_style rubble: atom {} touches its own periodic image", itag);
-
-        const int k = nb++;
+        const int k = nb;
         col[C_DX][k] = delx;
         col[C_DY][k] = dely;
         col[C_DZ][k] = delz;
         col[C_RSQ][k] = rsq;
         col[C_RI][k] = ri;
         col[C_RJ][k] = rj;
-        col[C_MI][k] = mi;
-        col[C_MJ][k] = rmass[j];
-        col[C_DVX][k] = vf[3 * j] - vxi;
-        col[C_DVY][k] = vf[3 * j + 1] - vyi;
-        col[C_DVZ][k] = vf[3 * j + 2] - vzi;
-        col[C_WIX][k] = wxi;
-        col[C_WIY][k] = wyi;
-        col[C_WIZ][k] = wzi;
-        col[C_WJX][k] = wf[3 * j];
-        col[C_WJY][k] = wf[3 * j + 1];
-        col[C_WJZ][k] = wf[3 * j + 2];
-        col[C_SIGN][k] = itag < tag[j] ? 1.0 : -1.0;
-        for (int s = 0; s < NHIST; ++s) col[C_HIST + s][k] = h[s];
-        if (gather_coeffs) {
-          const double *c = &ctab[itype * ntp + type[j]].kn;
-          for (int s = 0; s < C_NGATHER - C_KN; ++s) col[C_KN + s][k] = c[s];
-        }
         bi[k] = i;
         bj[k] = j;
         be[k] = e;
+        nb += touching;
       }
       if (jj < jnum) break;    // the batch is full inside this atom's neighbours
       ++ii;
       jj = 0;
     }
     if (nb == 0) break;
+
+    // ---- gather the rest of what the laws read, for the touching pairs only
+    for (int k = 0; k < nb; ++k) {
+      const int i = bi[k];
+      const int j = bj[k];
+      const tagint itag = tag[i], jtag = tag[j];
+      if (itag == jtag)
+        error->one(FLERR, "pair_style rubble: atom {} touches its own periodic image", itag);
+      col[C_MI][k] = rmass[i];
+      col[C_MJ][k] = rmass[j];
+      col[C_DVX][k] = vf[3 * j] - vf[3 * i];
+      col[C_DVY][k] = vf[3 * j + 1] - vf[3 * i + 1];
+      col[C_DVZ][k] = vf[3 * j + 2] - vf[3 * i + 2];
+      col[C_WIX][k] = wf[3 * i];
+      col[C_WIY][k] = wf[3 * i + 1];
+      col[C_WIZ][k] = wf[3 * i + 2];
+      col[C_WJX][k] = wf[3 * j];
+      col[C_WJY][k] = wf[3 * j + 1];
+      col[C_WJZ][k] = wf[3 * j + 2];
+      col[C_SIGN][k] = itag < jtag ? 1.0 : -1.0;
+      const double *h = hist + (bigint) be[k] * NHIST;
+      for (int s = 0; s < NHIST; ++s) col[C_HIST + s][k] = h[s];
+      if (gather_coeffs) {
+        const double *c = &ctab[type[i] * ntp + type[j]].kn;
+        for (int s = 0; s < C_NGATHER - C_KN; ++s) col[C_KN + s][k] = c[s];
+      }
+    }
 
     // ---- evaluate; a partly filled batch is padded with copies of its last contact, so that
     // every contact runs through the same vector code (no scalar remainder loop)

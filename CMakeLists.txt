@@ -128,12 +128,15 @@ target_link_libraries(rubbleplugin PRIVATE ${RUBBLE_LAMMPS_TARGETS})
 target_compile_definitions(rubbleplugin PRIVATE RUBBLE_BUILT_LAMMPS_NUM=${RUBBLE_BUILT_NUM}
                                                 RUBBLE_PACKAGE_VERSION="${PROJECT_VERSION}")
 target_compile_options(rubbleplugin PRIVATE -Wall -Wextra)
-# The contact kernel is a `#pragma omp simd` loop (one SIMD lane per contact): honour the pragma
-# without linking OpenMP; let square roots vectorise (errno is never read) and both sides of a
-# lane-wise choice be computed (the plugin never traps floating-point exceptions).
+# The contact kernel of pair rubble is a `#pragma omp simd` loop, one SIMD lane per contact:
+# honour the pragma without linking OpenMP, let square roots vectorise (errno is never read),
+# and let both sides of a lane-wise choice be computed (the plugin never traps floating-point
+# exceptions). Results do not change; only that file is compiled so.
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang|IntelLLVM")
-  target_compile_options(rubbleplugin PRIVATE -fopenmp-simd -fno-math-errno -fno-trapping-math)
+  set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/src/USER-RUBBLE/pair_rubble.cpp
+    PROPERTIES COMPILE_OPTIONS "-fopenmp-simd;-fno-math-errno;-fno-trapping-math")
 endif()
+
 # Instruction set. The plugin is compiled on the machine that runs it, so by default it uses AVX2
 # and FMA when this CPU and compiler have them (-march=x86-64-v3): the contact kernel then needs
 # about a third fewer instructions. RUBBLE_ARCH=none builds for any x86-64 (e.g. when login and

@@ -36,31 +36,34 @@ namespace {
 // fills whole SIMD vectors of any width up to 8 doubles.
 constexpr int BATCH = 64;
 
+// clang-format off
 enum BatchColumn {
   // gathered, in the orientation of the neighbour list (i, j)
-  C_DX, C_DY, C_DZ,       // x_i - x_j
-  C_RSQ,                  // |x_i - x_j|^2
-  C_RI, C_RJ, C_MI, C_MJ,
-  C_DVX, C_DVY, C_DVZ,    // v_j - v_i
-  C_WIX, C_WIY, C_WIZ,
-  C_WJX, C_WJY, C_WJZ,
-  C_SIGN,                 // +1 if i has the smaller id (i is "a"), -1 otherwise
-  C_HIST,                 // NHIST columns of springs, in and out (canonical orientation)
-  C_KN = C_HIST + NHIST,  // coefficients of the type pair (see Coeffs), gathered unless uniform
-  C_KS, C_INV_KS, C_GN, C_GS, C_MU_S, C_BETA, C_COH, C_MU_R, C_MU_T, C_ROLL,
-  C_NGATHER,              // columns above are inputs (copied when a batch is padded)
+  C_DX, C_DY, C_DZ,                   // x_i - x_j
+  C_RSQ,                              // |x_i - x_j|^2
+  C_RI, C_RJ, C_MI, C_MJ,             // radii and masses
+  C_DVX, C_DVY, C_DVZ,                // v_j - v_i
+  C_WIX, C_WIY, C_WIZ,                // spin of i
+  C_WJX, C_WJY, C_WJZ,                // spin of j
+  C_SIGN,                             // +1 if i has the smaller id (i is "a"), -1 otherwise
+  C_HIST,                             // NHIST columns of springs, in and out (orientation a, b)
+  C_KN = C_HIST + NHIST,              // coefficients of the type pair (Coeffs, in its order),
+  C_KS, C_INV_KS, C_GN, C_GS, C_MU_S, //   filled once if all type pairs are alike
+  C_BETA, C_COH, C_MU_R, C_MU_T, C_ROLL,
+  C_NGATHER,                          // the columns above are inputs (copied when padding)
   // results, in the orientation (i, j)
-  C_FX = C_NGATHER, C_FY, C_FZ,    // force on i
-  C_TIX, C_TIY, C_TIZ,             // torque on i
-  C_TJX, C_TJY, C_TJZ,             // torque on j
-  C_DELTA,
-  C_RARE,                          // 1: evaluate again with the exact kernel
-  C_ENERGY,                        // only when energy is tallied
-  // only when contacts are recorded, canonical orientation (a, b)
+  C_FX = C_NGATHER, C_FY, C_FZ,       // force on i
+  C_TIX, C_TIY, C_TIZ,                // torque on i
+  C_TJX, C_TJY, C_TJZ,                // torque on j
+  C_DELTA,                            // overlap
+  C_RARE,                             // > 0: evaluate again with the exact kernel
+  C_ENERGY,                           // DETAILED and SETUP kernels only
+  // DETAILED and SETUP kernels only, for compute rubble/contacts, orientation (a, b)
   C_NX, C_NY, C_NZ, C_LA, C_FN, C_FN_TOTAL, C_FTX, C_FTY, C_FTZ, C_MRX, C_MRY, C_MRZ,
   C_MTX, C_MTY, C_MTZ, C_AREA, C_FLAGS,
   NCOLUMN
 };
+// clang-format on
 
 // What a kernel computes: STEP advances the springs and returns forces and torques; DETAILED
 // also the energy and what compute rubble/contacts records; SETUP is DETAILED without advancing
@@ -78,14 +81,14 @@ struct PairRubble::ContactBatch {
 PairRubble::PairRubble(LAMMPS *lmp) :
     Pair(lmp), params(nullptr), maxrad(nullptr), minmass(nullptr), tau_min(0.0), tau_kn(0.0),
     overlap_warn(0.03), overlap_stop(0.10), dt_warn_steps(30.0), dt_stop_steps(10.0),
-    check_every(1), overlap_warned(0), fix_history(nullptr),
-    records_at(-1), erased_local(0.0), lhist(nullptr), ltouch(nullptr), loffset(nullptr),
-    list_built(-1), lhist_max(0), loffset_max(0), batch(nullptr), rare_batch(nullptr), coeffs(nullptr),
-    coeffs_ready(false), coeffs_uniform(false), any_rolling(false), any_cohesive(false)
+    check_every(1), overlap_warned(0), fix_history(nullptr), records_at(-1), erased_local(0.0),
+    lhist(nullptr), ltouch(nullptr), loffset(nullptr), list_built(-1), lhist_max(0), loffset_max(0),
+    batch(nullptr), rare_batch(nullptr), coeffs(nullptr), coeffs_ready(false),
+    coeffs_uniform(false), any_rolling(false), any_cohesive(false)
 {
-  single_enable = 0;          // forces depend on contact history
+  single_enable = 0;    // forces depend on contact history
   restartinfo = 1;
-  finitecutflag = 1;          // the cutoff is set by the atoms' radii
+  finitecutflag = 1;              // the cutoff is set by the atoms' radii
   no_virial_fdotr_compute = 1;    // torques and history: tally per contact
   centroidstressflag = CENTROID_SAME;
   born_matrix_enable = 0;
@@ -285,7 +288,8 @@ void PairRubble::settings(int narg, char **arg)
 
 void PairRubble::coeff(int narg, char **arg)
 {
-  if (narg < 2) error->all(FLERR, "pair_coeff rubble: expected I J followed by keyword/value pairs");
+  if (narg < 2)
+    error->all(FLERR, "pair_coeff rubble: expected I J followed by keyword/value pairs");
   if (!allocated) allocate();
 
   int ilo, ihi, jlo, jhi;
@@ -386,9 +390,8 @@ void PairRubble::set_params(int i, int j, const Params &p)
 void PairRubble::init_style()
 {
   if (!atom->radius_flag || !atom->rmass_flag || !atom->omega_flag || !atom->torque_flag)
-    error->all(FLERR,
-               "pair_style rubble requires atom attributes radius, rmass, omega and torque "
-               "(use atom_style sphere)");
+    error->all(FLERR, "pair_style rubble requires atom attributes radius, rmass, omega and torque "
+                      "(use atom_style sphere)");
   if (!comm->ghost_velocity)
     error->all(FLERR,
                "pair_style rubble needs velocities of ghost atoms: add `comm_modify vel yes`");
@@ -410,7 +413,7 @@ void PairRubble::init_style()
         modify->add_fix(std::string(HISTORY_ID) + " all rubble/history"));
   if (!fix_history) error->all(FLERR, "pair_style rubble: could not create its history fix");
   fix_history->pair = this;
-  list_built = -1;    // the working copy is refilled from the store at the first force call
+  list_built = -1;         // the working copy is refilled from the store at the first force call
   coeffs_ready = false;    // coefficients may have changed; init_one mixes them after this
 
   // Largest radius and smallest mass of each type: the first sets the neighbour cutoff, the
@@ -427,9 +430,8 @@ void PairRubble::init_style()
   int anybad = 0;
   MPI_Allreduce(&bad, &anybad, 1, MPI_INT, MPI_MAX, world);
   if (anybad)
-    error->all(FLERR,
-               "pair_style rubble: every atom needs radius > 0 and mass > 0 (check `set ... "
-               "diameter` and `set ... density`)");
+    error->all(FLERR, "pair_style rubble: every atom needs radius > 0 and mass > 0 (check `set ... "
+                      "diameter` and `set ... density`)");
   MPI_Allreduce(rloc.data(), maxrad, nt + 1, MPI_DOUBLE, MPI_MAX, world);
   MPI_Allreduce(mloc.data(), minmass, nt + 1, MPI_DOUBLE, MPI_MIN, world);
 }
@@ -520,15 +522,19 @@ void PairRubble::compute(int eflag, int vflag)
   int nonfinite = 0;
 
   if (neighbor->lastcall != list_built || !lhist) working_from_store();
-  if (!batch) batch = new ContactBatch;
+  if (!batch) batch = new ContactBatch();
   if (!coeffs_ready) prepare_coeffs();
 
   if (evflag) {
-    if (record) contact_loop<1, 1>(advance, apply, maxratio, kn_needed, nonfinite);
-    else contact_loop<1, 0>(advance, apply, maxratio, kn_needed, nonfinite);
+    if (record)
+      contact_loop<1, 1>(advance, apply, maxratio, kn_needed, nonfinite);
+    else
+      contact_loop<1, 0>(advance, apply, maxratio, kn_needed, nonfinite);
   } else {
-    if (record) contact_loop<0, 1>(advance, apply, maxratio, kn_needed, nonfinite);
-    else contact_loop<0, 0>(advance, apply, maxratio, kn_needed, nonfinite);
+    if (record)
+      contact_loop<0, 1>(advance, apply, maxratio, kn_needed, nonfinite);
+    else
+      contact_loop<0, 0>(advance, apply, maxratio, kn_needed, nonfinite);
   }
 
   if (reuse) store->restore_forces(nlocal, f, torque);
@@ -614,11 +620,10 @@ RUBBLE_INLINE double evaluate_lane(double (*__restrict col)[BATCH], int k, doubl
   const Coeffs p = {col[C_KN][k],   col[C_KS][k],   col[C_INV_KS][k], col[C_GN][k],
                     col[C_GS][k],   col[C_MU_S][k], col[C_BETA][k],   col[C_COH][k],
                     col[C_MU_R][k], col[C_MU_T][k], col[C_ROLL][k]};
-  Springs h = {{col[C_HIST + H_SLIDE][k], col[C_HIST + H_SLIDE + 1][k],
-                col[C_HIST + H_SLIDE + 2][k]},
-               {col[C_HIST + H_ROLL][k], col[C_HIST + H_ROLL + 1][k],
-                col[C_HIST + H_ROLL + 2][k]},
-               col[C_HIST + H_TWIST][k]};
+  Springs h = {
+      {col[C_HIST + H_SLIDE][k], col[C_HIST + H_SLIDE + 1][k], col[C_HIST + H_SLIDE + 2][k]},
+      {col[C_HIST + H_ROLL][k], col[C_HIST + H_ROLL + 1][k], col[C_HIST + H_ROLL + 2][k]},
+      col[C_HIST + H_TWIST][k]};
 
   Geometry g;
   Result r;
@@ -683,11 +688,10 @@ RUBBLE_INLINE double evaluate_lane(double (*__restrict col)[BATCH], int k, doubl
 template <int ROLLING, int COHESIVE, int MODE, int EXACT>
 double PairRubble::evaluate_batch(ContactBatch *b, int nb, double dt)
 {
-  double(*__restrict col)[BATCH] = b->col;
+  double (*__restrict col)[BATCH] = b->col;
   double check = 0.0;
 #pragma omp simd reduction(+ : check)
-  for (int k = 0; k < nb; ++k)
-    check += evaluate_lane<ROLLING, COHESIVE, MODE, EXACT>(col, k, dt);
+  for (int k = 0; k < nb; ++k) check += evaluate_lane<ROLLING, COHESIVE, MODE, EXACT>(col, k, dt);
   return check;
 }
 
@@ -708,8 +712,7 @@ PairRubble::BatchKernel PairRubble::select_kernel(int mode, bool exact) const
   static const BatchKernel full[3][2] = {
       {&PairRubble::evaluate_batch<0, 0, STEP, 1>, &PairRubble::evaluate_batch<0, 0, DETAILED, 1>},
       {&PairRubble::evaluate_batch<1, 0, STEP, 1>, &PairRubble::evaluate_batch<1, 0, DETAILED, 1>},
-      {&PairRubble::evaluate_batch<1, 1, STEP, 1>,
-       &PairRubble::evaluate_batch<1, 1, DETAILED, 1>}};
+      {&PairRubble::evaluate_batch<1, 1, STEP, 1>, &PairRubble::evaluate_batch<1, 1, DETAILED, 1>}};
   const int kind = any_cohesive ? 2 : (any_rolling ? 1 : 0);
   if (!exact) return fast[kind][mode];
   return mode == SETUP ? nullptr : full[kind][mode];
@@ -751,7 +754,7 @@ void PairRubble::contact_loop(bool advance, bool apply, double &maxratio, double
   const int mode = !advance ? SETUP : ((RECORD || (EVFLAG && eflag_any)) ? DETAILED : STEP);
   const BatchKernel kernel = select_kernel(mode, false);
   const BatchKernel exact_kernel = select_kernel(mode, true);
-  double(*col)[BATCH] = batch->col;
+  double (*col)[BATCH] = batch->col;
   int *bi = batch->i, *bj = batch->j, *be = batch->e;
   // Local copies of the members: the byte stores into ltouch may alias anything, and would
   // otherwise make the compiler reload every member after each of them.
@@ -858,8 +861,8 @@ void PairRubble::contact_loop(bool advance, bool apply, double &maxratio, double
     double nrare = 0.0;
     for (int k = 0; k < nb; ++k) nrare += col[C_RARE][k];
     if (nrare > 0.0 && exact_kernel) {
-      if (!rare_batch) rare_batch = new ContactBatch;
-      double(*rc)[BATCH] = rare_batch->col;
+      if (!rare_batch) rare_batch = new ContactBatch();
+      double (*rc)[BATCH] = rare_batch->col;
       int m = 0;
       for (int k = 0; k < nb; ++k) {
         if (col[C_RARE][k] == 0.0) continue;
@@ -941,35 +944,35 @@ void PairRubble::contact_loop(bool advance, bool apply, double &maxratio, double
         const double fn_total = col[C_FN_TOTAL][k];
         const int flags = static_cast<int>(col[C_FLAGS][k]);
         const double rec[NSTORE] = {(double) tag[a],
-                                     (double) tag[b],
-                                     xf[3 * a] + la * n[0],
-                                     xf[3 * a + 1] + la * n[1],
-                                     xf[3 * a + 2] + la * n[2],
-                                     n[0],
-                                     n[1],
-                                     n[2],
-                                     delta,
-                                     col[C_FN][k],
-                                     fn_total,
-                                     col[C_FTX][k],
-                                     col[C_FTY][k],
-                                     col[C_FTZ][k],
-                                     col[C_MRX][k],
-                                     col[C_MRY][k],
-                                     col[C_MRZ][k],
-                                     col[C_MTX][k],
-                                     col[C_MTY][k],
-                                     col[C_MTZ][k],
-                                     area,
-                                     area > 0.0 ? fn_total / area : 0.0,
-                                     (flags & CAP_SLIDE) ? 1.0 : 0.0,
-                                     (flags & CAP_ROLL) ? 1.0 : 0.0,
-                                     (flags & CAP_TWIST) ? 1.0 : 0.0,
-                                     sg * fx,
-                                     sg * fy,
-                                     sg * fz,
-                                     (double) atom->mask[a],
-                                     (double) atom->mask[b]};
+                                    (double) tag[b],
+                                    xf[3 * a] + la * n[0],
+                                    xf[3 * a + 1] + la * n[1],
+                                    xf[3 * a + 2] + la * n[2],
+                                    n[0],
+                                    n[1],
+                                    n[2],
+                                    delta,
+                                    col[C_FN][k],
+                                    fn_total,
+                                    col[C_FTX][k],
+                                    col[C_FTY][k],
+                                    col[C_FTZ][k],
+                                    col[C_MRX][k],
+                                    col[C_MRY][k],
+                                    col[C_MRZ][k],
+                                    col[C_MTX][k],
+                                    col[C_MTY][k],
+                                    col[C_MTZ][k],
+                                    area,
+                                    area > 0.0 ? fn_total / area : 0.0,
+                                    (flags & CAP_SLIDE) ? 1.0 : 0.0,
+                                    (flags & CAP_ROLL) ? 1.0 : 0.0,
+                                    (flags & CAP_TWIST) ? 1.0 : 0.0,
+                                    sg * fx,
+                                    sg * fy,
+                                    sg * fz,
+                                    (double) atom->mask[a],
+                                    (double) atom->mask[b]};
         records.insert(records.end(), rec, rec + NSTORE);
       }
     }
@@ -992,9 +995,8 @@ void PairRubble::check_run_state(double maxratio, double kn_needed, int nonfinit
   double in[3] = {maxratio, kn_needed, (double) nonfinite}, out[3];
   MPI_Allreduce(in, out, 3, MPI_DOUBLE, MPI_MAX, world);
   const bigint step = update->ntimestep;
-  const double dt_for_kn = (tau_kn > 0.0 && out[1] > 0.0)
-      ? tau_min / 50.0 * std::sqrt(tau_kn / out[1])
-      : 0.0;
+  const double dt_for_kn =
+      (tau_kn > 0.0 && out[1] > 0.0) ? tau_min / 50.0 * std::sqrt(tau_kn / out[1]) : 0.0;
   if (out[2] > 0.0)
     error->all(FLERR,
                "pair_style rubble: non-finite contact force at step {}: the run has blown up. "
@@ -1056,7 +1058,7 @@ void PairRubble::write_restart(FILE *fp)
       fwrite(&setflag[i][j], sizeof(int), 1, fp);
       if (setflag[i][j]) {
         const Params &p = params[i][j];
-        const double v[NPARAM] = {p.kn, p.ks, p.mu_s, p.beta, p.coh,
+        const double v[NPARAM] = {p.kn,    p.ks,    p.mu_s, p.beta, p.coh,
                                   p.eps_n, p.eps_s, p.mu_r, p.mu_t};
         fwrite(v, sizeof(double), NPARAM, fp);
       }

@@ -54,17 +54,17 @@ class PairRubble : public Pair {
 
  protected:
   RubbleContact::Params **params;
-  double *maxrad;            // per type, largest radius present
-  double *minmass;           // per type, smallest mass present
-  double tau_min;            // collision time of the stiffest, lightest contact
-  double tau_kn;             // k_N of that contact
+  double *maxrad;     // per type, largest radius present
+  double *minmass;    // per type, smallest mass present
+  double tau_min;     // collision time of the stiffest, lightest contact
+  double tau_kn;      // k_N of that contact
 
   // run-time checks (pair_style keywords)
-  double overlap_warn;       // fraction of the smaller radius that triggers a warning
-  double overlap_stop;       // fraction that stops the run
-  double dt_warn_steps;      // warn when tau/dt falls below this
-  double dt_stop_steps;      // stop when tau/dt falls below this
-  int check_every;           // steps between the collective overlap/NaN checks
+  double overlap_warn;     // fraction of the smaller radius that triggers a warning
+  double overlap_stop;     // fraction that stops the run
+  double dt_warn_steps;    // warn when tau/dt falls below this
+  double dt_stop_steps;    // stop when tau/dt falls below this
+  int check_every;         // steps between the collective overlap/NaN checks
   int overlap_warned;
 
   class FixRubbleHistory *fix_history;
@@ -90,11 +90,11 @@ class PairRubble : public Pair {
   // history back.
   struct ContactBatch;
   ContactBatch *batch;
-  ContactBatch *rare_batch;         // contacts the fast kernel flagged, for the exact kernel
-  RubbleContact::Coeffs *coeffs;    // per type pair, [itype * (ntypes + 1) + jtype]
-  bool coeffs_ready;                // set up for this run
-  bool coeffs_uniform;              // all type pairs alike: the batch columns are filled once
-  bool any_rolling, any_cohesive;   // which kernel the scene needs
+  ContactBatch *rare_batch;          // contacts the fast kernel flagged, for the exact kernel
+  RubbleContact::Coeffs *coeffs;     // per type pair, [itype * (ntypes + 1) + jtype]
+  bool coeffs_ready;                 // set up for this run
+  bool coeffs_uniform;               // all type pairs alike: the batch columns are filled once
+  bool any_rolling, any_cohesive;    // which kernel the scene needs
   void prepare_coeffs();
   template <int ROLLING, int COHESIVE, int MODE, int EXACT>
   double evaluate_batch(ContactBatch *b, int nb, double dt);
@@ -109,8 +109,7 @@ class PairRubble : public Pair {
   void set_params(int, int, const RubbleContact::Params &);
   void check_run_state(double maxratio, double kn_at_max, int nonfinite);
   template <int EVFLAG, int RECORD>
-  void contact_loop(bool advance, bool apply, double &maxratio, double &kn_needed,
-                    int &nonfinite);
+  void contact_loop(bool advance, bool apply, double &maxratio, double &kn_needed, int &nonfinite);
 };
 
 }    // namespace LAMMPS_NS

@@ -107,8 +107,8 @@ struct Params {
   double eps_n, eps_s;    // normal and tangential restitution
   double mu_r, mu_t;      // rolling and twisting coefficients
   double gn_sqrtk, gs_sqrtk;
-  bool rolling;           // beta > 0: rolling and twisting resistance active
-  bool cohesive;          // c > 0 and beta > 0
+  bool rolling;     // beta > 0: rolling and twisting resistance active
+  bool cohesive;    // c > 0 and beta > 0
   void derive()
   {
     gn_sqrtk = damping_factor(eps_n) * std::sqrt(kn);
@@ -128,28 +128,28 @@ struct Coeffs {
 
 inline Coeffs coeffs_of(const Params &p)
 {
-  return {p.kn,   p.ks,   1.0 / p.ks, p.gn_sqrtk, p.gs_sqrtk,          p.mu_s,
-          p.beta, p.coh,  p.mu_r,     p.mu_t,     p.rolling ? 1.0 : 0.0};
+  return {p.kn,   p.ks,  1.0 / p.ks, p.gn_sqrtk, p.gs_sqrtk,           p.mu_s,
+          p.beta, p.coh, p.mu_r,     p.mu_t,     p.rolling ? 1.0 : 0.0};
 }
 
 // ---------------------------------------------------------------------- geometry
 
 // One contact as the laws see it, in the canonical orientation a -> b.
 struct ContactState {
-  Vec3 dx;                   // x_b - x_a
-  double rsq;                // |dx|^2
-  double ra, rb, ma, mb;     // radii and masses
-  Vec3 dv;                   // v_b - v_a
-  Vec3 wa, wb;               // angular velocities
+  Vec3 dx;                  // x_b - x_a
+  double rsq;               // |dx|^2
+  double ra, rb, ma, mb;    // radii and masses
+  Vec3 dv;                  // v_b - v_a
+  Vec3 wa, wb;              // angular velocities
 };
 
 struct Geometry {
-  Vec3 n;             // unit normal from a to b
-  double d;           // centre distance
-  double delta;       // overlap r_a + r_b - d (> 0 in contact)
-  double R;           // effective radius r_a r_b / (r_a + r_b)
-  double la, lb;      // lever arms from the centres to the contact point
-  double mstar;       // reduced mass
+  Vec3 n;           // unit normal from a to b
+  double d;         // centre distance
+  double delta;     // overlap r_a + r_b - d (> 0 in contact)
+  double R;         // effective radius r_a r_b / (r_a + r_b)
+  double la, lb;    // lever arms from the centres to the contact point
+  double mstar;     // reduced mass
 };
 
 RUBBLE_INLINE Geometry contact_geometry(const ContactState &c)
@@ -213,7 +213,7 @@ RUBBLE_INLINE Vec3 transport_spring(const Vec3 &s, const Vec3 &n, double phi, do
   const bool beyond = live && !(x < 1.0e-5);
   large = beyond ? 1.0 : 0.0;
   const double series = 1.0 + 0.5 * c - 0.5 * phi * phi + 0.375 * c * c - 0.25 * c * phi * phi +
-      0.375 * phi * phi * phi * phi;
+                        0.375 * phi * phi * phi * phi;
   double f = series;
   if (EXACT) {
     const double p2 = dot(p, p);
@@ -245,8 +245,8 @@ RUBBLE_INLINE void spring_reciprocals(double a2, double b2, double &inv_a2, doub
 // u_S dt (dt = 0: read only), the force k_S delta_S + C_S u_S is capped at `cap` = mu_S |F_N|, and
 // on sliding the spring is truncated to |k_S delta_S| = cap along the force. Returns true when
 // sliding.
-RUBBLE_INLINE bool sliding_force(const Coeffs &p, double cs, double cap, const Vec3 &us,
-                                 double dt, Vec3 &spring, Vec3 &f)
+RUBBLE_INLINE bool sliding_force(const Coeffs &p, double cs, double cap, const Vec3 &us, double dt,
+                                 Vec3 &spring, Vec3 &f)
 {
   const Vec3 sp = spring + dt * us;
   const Vec3 ftrial = p.ks * sp + cs * us;
@@ -318,16 +318,16 @@ struct Springs {
 };
 
 struct Result {
-  Vec3 f;              // total contact force on a
-  Vec3 ta;             // torque on a (lever arm + rolling + twisting)
-  Vec3 tb;             // torque on b
-  double fn;           // spring-dashpot normal force, compressive positive (= -F_N . n)
-  double fn_total;     // fn minus cohesion: total normal force, compressive positive
-  Vec3 ft;             // tangential force on a
-  Vec3 mr;             // rolling moment on a
-  Vec3 mt;             // twisting moment on a
-  double area;         // A_eff
-  double energy;       // elastic energy of the springs minus the cohesion work c A_eff delta
+  Vec3 f;                     // total contact force on a
+  Vec3 ta;                    // torque on a (lever arm + rolling + twisting)
+  Vec3 tb;                    // torque on b
+  double fn;                  // spring-dashpot normal force, compressive positive (= -F_N . n)
+  double fn_total;            // fn minus cohesion: total normal force, compressive positive
+  Vec3 ft;                    // tangential force on a
+  Vec3 mr;                    // rolling moment on a
+  Vec3 mt;                    // twisting moment on a
+  double area;                // A_eff
+  double energy;              // elastic energy of the springs minus the cohesion work c A_eff delta
   bool slide, roll, twist;    // which caps are active
   double rare;                // > 0: EXACT = false could not evaluate this contact exactly
 };

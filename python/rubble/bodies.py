@@ -28,7 +28,7 @@ from typing import Dict, Optional, Tuple
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["BodyPreset", "PRESETS", "powerlaw_radii", "random_cloud", "write_data", "read_data",
+__all__ = ["BodyPreset", "PRESETS", "powerlaw_radii", "SphereGrid", "random_cloud", "write_data", "read_data",
            "contact_pairs", "principal_rotation", "carve_ellipsoid", "body_report",
            "contact_stiffness", "collision_time", "prepare", "lattice_ball"]
 
@@ -88,6 +88,33 @@ def powerlaw_radii(n: int, r_min: float, r_max: float, index: float = -3.0,
     return np.sort(r)[::-1]
 
 
+class SphereGrid:
+    """Spheres placed so far, binned in cubic cells of edge ``h`` >= the largest diameter, so
+    that a new sphere can only overlap spheres in the 27 cells around its centre."""
+
+    def __init__(self, h: float):
+        self.h = h
+        self.cells: Dict[Tuple[int, int, int], list] = {}
+
+    def _cell(self, p: np.ndarray) -> Tuple[int, int, int]:
+        return tuple(np.floor(p / self.h).astype(int))
+
+    def free(self, p: np.ndarray, radius: float) -> bool:
+        """True when a sphere of ``radius`` at ``p`` overlaps none of the placed spheres."""
+        c = self._cell(p)
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                for dz in (-1, 0, 1):
+                    for q, rq in self.cells.get((c[0] + dx, c[1] + dy, c[2] + dz), ()):
+                        d = p - q
+                        if d @ d < (radius + rq) ** 2:
+                            return False
+        return True
+
+    def add(self, p: np.ndarray, radius: float) -> None:
+        self.cells.setdefault(self._cell(p), []).append((p, radius))
+
+
 def random_cloud(radii: np.ndarray, packing: float = 0.25,
                  rng: Optional[np.random.Generator] = None, max_tries: int = 20000
                  ) -> Tuple[np.ndarray, float]:
@@ -109,33 +136,16 @@ def random_cloud(radii: np.ndarray, packing: float = 0.25,
     rng = np.random.default_rng(0) if rng is None else rng
     r = np.asarray(radii, dtype=float)
     R = (np.sum(r ** 3) / packing) ** (1.0 / 3.0)
-    h = 2.0 * r.max()                    # cell size: any overlapping pair is in adjacent cells
-    cells: Dict[Tuple[int, int, int], list] = {}
+    grid = SphereGrid(2.0 * r.max())
     pos = np.zeros((len(r), 3))
     for i, ri in enumerate(r):
         for _ in range(max_tries):
             p = rng.uniform(-1.0, 1.0, 3) * (R - ri)
             if p @ p > (R - ri) ** 2:
                 continue
-            c = tuple(np.floor(p / h).astype(int))
-            ok = True
-            for dx in (-1, 0, 1):
-                for dy in (-1, 0, 1):
-                    for dz in (-1, 0, 1):
-                        for j in cells.get((c[0] + dx, c[1] + dy, c[2] + dz), ()):
-                            d = p - pos[j]
-                            if d @ d < (ri + r[j]) ** 2:
-                                ok = False
-                                break
-                        if not ok:
-                            break
-                    if not ok:
-                        break
-                if not ok:
-                    break
-            if ok:
+            if grid.free(p, ri):
                 pos[i] = p
-                cells.setdefault(c, []).append(i)
+                grid.add(p, ri)
                 break
         else:
             raise RuntimeError(f"could not place particle {i} of {len(r)} in the cloud "

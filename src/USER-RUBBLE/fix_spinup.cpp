@@ -492,7 +492,7 @@ void FixSpinup::shape_check()
    u = v + Omega z x r (inertial velocity in the axes of frame n), half kick, drift, then the
    frame's rotation by dphi = integral of Omega over the step turns r and u into the axes of frame
    n+1, and v = u - Omega_{n+1} z x r. Body atoms get the spin-up loading dOmega/dt z x (x - X_b)
-   with the kicks (and the same on their spin; see initial_integrate for the half kicks): that is the Euler term the frame change would
+   with the kicks, and the same on their spin: that is the Euler term the frame change would
    have cancelled, so the body is driven along the path while debris moves freely.
 ------------------------------------------------------------------------- */
 

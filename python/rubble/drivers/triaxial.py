@@ -25,6 +25,8 @@ from typing import Dict, Optional, Sequence
 
 import numpy as np
 
+from ..bodies import SphereGrid, powerlaw_radii
+
 RHO_P = 3000.0         # particle density (kg/m^3), 3.0 g/cc
 KN_PAPER = 5.1e6       # N/m
 DT_PAPER = 3.6e-6      # s
@@ -66,13 +68,6 @@ def _preset(name: str) -> Preset:
 # --------------------------------------------------------------------------- stage 1: the cloud
 
 
-def power_law_radii(n: int, r_min: float, r_max: float, rng: np.random.Generator) -> np.ndarray:
-    """Radii with dN/dr ~ r^-3 on [r_min, r_max] (inverse-CDF sampling)."""
-    a, b = r_min**-2, r_max**-2
-    u = rng.random(n)
-    return (a - u * (a - b)) ** -0.5
-
-
 def random_cloud(radius_cloud: float, radii: np.ndarray, rng: np.random.Generator,
                  max_tries: int = 2000):
     """Place spheres at random without overlap inside a sphere (largest first).
@@ -81,8 +76,7 @@ def random_cloud(radius_cloud: float, radii: np.ndarray, rng: np.random.Generato
     in ``max_tries`` attempts is dropped).
     """
     r = np.sort(radii)[::-1]
-    cell = 2.0 * r.max()
-    grid: Dict[tuple, list] = {}
+    grid = SphereGrid(2.0 * r.max())
     pos = []
     keep = []
     for k, rk in enumerate(r):
@@ -91,26 +85,8 @@ def random_cloud(radius_cloud: float, radii: np.ndarray, rng: np.random.Generato
             p = rng.uniform(-lim, lim, 3)
             if p @ p > lim * lim:
                 continue
-            c = tuple((p // cell).astype(int))
-            ok = True
-            for dx in (-1, 0, 1):
-                for dy in (-1, 0, 1):
-                    for dz in (-1, 0, 1):
-                        for j in grid.get((c[0] + dx, c[1] + dy, c[2] + dz), ()):
-                            q = pos[j]
-                            s = rk + r[keep[j]]
-                            d = p - q
-                            if d @ d < s * s:
-                                ok = False
-                                break
-                        if not ok:
-                            break
-                    if not ok:
-                        break
-                if not ok:
-                    break
-            if ok:
-                grid.setdefault(c, []).append(len(pos))
+            if grid.free(p, rk):
+                grid.add(p, rk)
                 pos.append(p)
                 keep.append(k)
                 break
@@ -128,6 +104,11 @@ def write_data(path: Path, x: np.ndarray, r: np.ndarray, box: np.ndarray) -> Non
         lines.append(f"{i + 1} 1 {2 * r[i]:.17g} {RHO_P:.17g} "
                      f"{x[i, 0]:.17g} {x[i, 1]:.17g} {x[i, 2]:.17g}")
     path.write_text("\n".join(lines) + "\n")
+
+
+def _wall_box_line(walls) -> str:
+    """The include line that hands the six wall positions (xlo xhi ylo yhi zlo zhi) to a deck."""
+    return f"variable wall_box string \"{' '.join(f'{v:.17g}' for v in walls)}\"\n"
 
 
 def prepare(preset: str = "small", outdir: str | Path = ".", seed: int = 1, nprocs: int = 1,
@@ -184,7 +165,7 @@ def prepare(preset: str = "small", outdir: str | Path = ".", seed: int = 1, npro
     mean_vol = 4.0 / 3.0 * math.pi * 4.5 * p.r_min**3   # <r^3> = 4.5 r_min^3 for this law
     n = int(eta_dense * 4.0 / 3.0 * math.pi * r_dense**3 / mean_vol)
     radius_cloud = r_dense * (eta_dense / eta_cloud) ** (1.0 / 3.0)
-    x, r = random_cloud(radius_cloud, power_law_radii(n, p.r_min, p.r_max, rng), rng)
+    x, r = random_cloud(radius_cloud, powerlaw_radii(n, p.r_min, p.r_max, rng=rng), rng)
     mass = RHO_P * 4.0 / 3.0 * math.pi * r**3
     G = (g_surface or p.g_surface) * radius_cloud**2 / mass.sum()
     lim = 1.3 * radius_cloud
@@ -217,7 +198,7 @@ def prepare(preset: str = "small", outdir: str | Path = ".", seed: int = 1, npro
     start = np.column_stack([(xk - rk[:, None]).min(0), (xk + rk[:, None]).max(0)]).ravel()
     (out / f"{carved}.in").write_text(
         f"read_data {carved}.data\n"
-        f"variable wall_box string \"{' '.join(f'{v:.17g}' for v in start)}\"\n")
+        + _wall_box_line(start))
 
     spec = f"specimen_{preset}"
     log = f"log.compact_{preset}"
@@ -252,7 +233,7 @@ def prepare(preset: str = "small", outdir: str | Path = ".", seed: int = 1, npro
         f"# packing fraction {packing:.4f} (carved, over the nominal box: {packing_carved:.4f}), "
         f"fabric anisotropy {aniso:.4f}\n"
         f"read_data {spec}.data\n"
-        f"variable wall_box string \"{' '.join(f'{v:.17g}' for v in walls)}\"\n")
+        + _wall_box_line(walls))
     return dict(n=int(inside.sum()), n_cloud=int(len(rs)), packing=packing,
                 packing_carved=packing_carved, settled=settled, walls=walls.tolist(),
                 anisotropy=aniso,

@@ -150,3 +150,32 @@ def test_real_spinup_sweep_case_finds_critical_period(tmp_path):
     assert res["T_c_s"] < 4 * 3600
     assert res["I1"] > 0 and res["sqrtJ2"] > 0
     assert "T_c@2.4" in (out / "spinup_table.md").read_text()
+
+
+def test_spinup_case_passes_the_gravity_solver_keys_to_the_deck(tmp_path, monkeypatch):
+    """Grid keys grav_mode, theta and grav_every reach the spin-up deck's variables; the other
+    contact parameters keep their deck names; a grid without them leaves the deck defaults."""
+    from rubble.drivers import spinup
+
+    seen = []
+
+    class Stop(Exception):
+        pass
+
+    def fake_run(outdir, preset, bodies_dir, v, nprocs=1):
+        seen.append(dict(v))
+        raise Stop
+
+    monkeypatch.setattr(spinup, "ensure_body", lambda *a, **k: None)
+    monkeypatch.setattr(spinup, "run_spinup", fake_run)
+    work = tmp_path / "sw" / "cases" / "one"
+    work.mkdir(parents=True)
+    base = dict(mu_s=0.5, beta=0.3, c=0.0, rho_bulk=2400.0)
+    for extra in ({"grav_mode": "fmm", "theta": 0.55, "grav_every": 2}, {}):
+        with pytest.raises(Stop):
+            sweep.spinup_case(dict(base, **extra), "test", work, 1)
+    assert seen[0]["grav_mode"] == "fmm" and seen[0]["theta"] == 0.55
+    assert seen[0]["grav_every"] == 2 and seen[0]["mu_S"] == 0.5 and seen[0]["beta"] == 0.3
+    assert not {"grav_mode", "theta", "grav_every"} & set(seen[1])
+    # the case directory name keeps the solver apart from the tree-mode case of the same set
+    assert sweep.case_id(dict(base, grav_mode="fmm")) != sweep.case_id(base)

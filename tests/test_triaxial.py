@@ -225,6 +225,24 @@ def test_bad_input_stops_with_clear_message(tmp_path, fixline, bc, words):
         assert w in msg, (w, msg)
 
 
+@pytest.mark.parametrize("modify,words", [
+    ("gain 2", ["fix_modify wall/triaxial", "gain must be in (0, 1]"]),
+    ("integral 0.5", ["fix_modify wall/triaxial", "integral"]),
+    ("iso_tol 0.01", ["fix_modify wall/triaxial", "iso_tol needs 2 value(s)"]),
+    ("stage sideways", ["fix_modify stage must be iso or shear", "sideways"]),
+])
+def test_bad_fix_modify_stops_with_clear_message(tmp_path, modify, words):
+    """fix_modify takes the settings through the same parser as the fix command."""
+    script = HEAD.format(bc="f f f") + (
+        "fix w all wall/triaxial box -0.05 0.05 -0.05 0.05 -0.05 0.05 sigma 1e5 rate 0.1\n"
+        f"fix_modify w {modify}\nrun 10\n")
+    proc = run_lammps(script, tmp_path, check=False)
+    assert proc.returncode != 0
+    msg = lammps_error(proc)
+    for w in words:
+        assert w in msg, (w, msg)
+
+
 def test_restart_continues_identically(tmp_path):
     body = HEAD.format(bc="f f f") + """
 create_atoms 1 single 0 0.03 0

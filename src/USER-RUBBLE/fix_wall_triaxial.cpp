@@ -67,60 +67,30 @@ FixWallTriaxial::FixWallTriaxial(LAMMPS *lmp, int narg, char **arg) :
       have_box = true;
       iarg += 7;
       continue;
-    } else if (key == "iso_tol") {
-      need(2);
-      iso_tol = utils::numeric(FLERR, arg[iarg + 1], false, lmp);
-      iso_hold = utils::inumeric(FLERR, arg[iarg + 2], false, lmp);
-      if (!(iso_tol > 0.0) || iso_hold < 1)
-        error->all(FLERR, "fix wall/triaxial: iso_tol needs a tolerance > 0 and a number of "
-                   "steps >= 1, got {} {}", arg[iarg + 1], arg[iarg + 2]);
-      iarg += 3;
+    }
+    if (key == "stage" || key == "kn" || key == "eps_n") {
+      need(1);
+      const char *val = arg[iarg + 1];
+      if (key == "stage") {
+        stage_word = val;
+      } else if (key == "kn") {
+        kn_user = utils::numeric(FLERR, val, false, lmp);
+        if (!(kn_user > 0.0))
+          error->all(FLERR, "fix wall/triaxial: kn must be > 0 N/m, got {}", val);
+      } else {
+        eps_user = utils::numeric(FLERR, val, false, lmp);
+        if (!(eps_user > 0.0 && eps_user <= 1.0))
+          error->all(FLERR, "fix wall/triaxial: eps_n must be in (0, 1], got {}", val);
+      }
+      iarg += 2;
       continue;
     }
-    need(1);
-    const char *val = arg[iarg + 1];
-    if (key == "sigma") {
-      sigma = utils::numeric(FLERR, val, false, lmp);
-      if (!(sigma > 0.0))
-        error->all(FLERR, "fix wall/triaxial: sigma (confining stress) must be > 0 Pa, got {}",
-                   val);
-      have_sigma = true;
-    } else if (key == "rate") {
-      rate = utils::numeric(FLERR, val, false, lmp);
-      if (!(rate > 0.0))
-        error->all(FLERR, "fix wall/triaxial: rate (axial strain rate) must be > 0 1/s, got {}",
-                   val);
-    } else if (key == "stage") {
-      stage_word = val;
-    } else if (key == "strain_max") {
-      strain_max = utils::numeric(FLERR, val, false, lmp);
-      if (!(strain_max > 0.0 && strain_max < 1.0))
-        error->all(FLERR, "fix wall/triaxial: strain_max must be in (0, 1), got {}", val);
-    } else if (key == "gain") {
-      gain = utils::numeric(FLERR, val, false, lmp);
-      if (!(gain > 0.0 && gain <= 1.0))
-        error->all(FLERR, "fix wall/triaxial: gain must be in (0, 1], got {}", val);
-    } else if (key == "integral") {
-      integral = utils::numeric(FLERR, val, false, lmp);
-      if (!(integral == 0.0 || integral >= 1.0))
-        error->all(FLERR, "fix wall/triaxial: integral (servo integral time in steps) must be 0 "
-                   "(off) or >= 1, got {}", val);
-    } else if (key == "vmax") {
-      vmax_user = utils::numeric(FLERR, val, false, lmp);
-      if (!(vmax_user > 0.0))
-        error->all(FLERR, "fix wall/triaxial: vmax must be > 0 m/s, got {}", val);
-    } else if (key == "kn") {
-      kn_user = utils::numeric(FLERR, val, false, lmp);
-      if (!(kn_user > 0.0)) error->all(FLERR, "fix wall/triaxial: kn must be > 0 N/m, got {}", val);
-    } else if (key == "eps_n") {
-      eps_user = utils::numeric(FLERR, val, false, lmp);
-      if (!(eps_user > 0.0 && eps_user <= 1.0))
-        error->all(FLERR, "fix wall/triaxial: eps_n must be in (0, 1], got {}", val);
-    } else {
+    const int used = apply_setting(narg - iarg, &arg[iarg], "fix wall/triaxial");
+    if (used == 0)
       error->all(FLERR, "fix wall/triaxial: unknown keyword '{}' (known: box, sigma, stage, rate, "
                  "strain_max, gain, integral, vmax, kn, eps_n, iso_tol)", key);
-    }
-    iarg += 2;
+    if (key == "sigma") have_sigma = true;
+    iarg += used;
   }
   if (!have_box)
     error->all(FLERR, "fix wall/triaxial: missing required keyword box (the six wall positions "
@@ -186,74 +156,75 @@ void FixWallTriaxial::set_stage(const char *word, const char *where)
 }
 
 /* ----------------------------------------------------------------------
-   fix_modify ID stage shear | rate R | strain_max E | sigma S | gain G | integral N | vmax V |
-   iso_tol T N
+   the settings that the fix command and fix_modify share, one parser for both:
+   sigma S | rate R | strain_max E | gain G | integral N | vmax V | iso_tol T N
+   arg[0] is the keyword; returns the words used (keyword and values), 0 if the keyword is not
+   one of these. who names the command in the messages.
+------------------------------------------------------------------------- */
+
+int FixWallTriaxial::apply_setting(int narg, char **arg, const char *who)
+{
+  const std::string key = arg[0];
+  const int nval = key == "iso_tol" ? 2 : 1;
+  if (key != "sigma" && key != "rate" && key != "strain_max" && key != "gain" &&
+      key != "integral" && key != "vmax" && key != "iso_tol")
+    return 0;
+  if (narg < 1 + nval) error->all(FLERR, "{}: keyword {} needs {} value(s)", who, key, nval);
+  const char *val = arg[1];
+  if (key == "sigma") {
+    sigma = utils::numeric(FLERR, val, false, lmp);
+    if (!(sigma > 0.0))
+      error->all(FLERR, "{}: sigma (confining stress) must be > 0 Pa, got {}", who, val);
+    done = 0;
+    hold_count = 0;
+  } else if (key == "rate") {
+    rate = utils::numeric(FLERR, val, false, lmp);
+    if (!(rate > 0.0))
+      error->all(FLERR, "{}: rate (axial strain rate) must be > 0 1/s, got {}", who, val);
+  } else if (key == "strain_max") {
+    strain_max = utils::numeric(FLERR, val, false, lmp);
+    if (!(strain_max > 0.0 && strain_max < 1.0))
+      error->all(FLERR, "{}: strain_max must be in (0, 1), got {}", who, val);
+    done = 0;
+  } else if (key == "gain") {
+    gain = utils::numeric(FLERR, val, false, lmp);
+    if (!(gain > 0.0 && gain <= 1.0))
+      error->all(FLERR, "{}: gain must be in (0, 1], got {}", who, val);
+  } else if (key == "integral") {
+    integral = utils::numeric(FLERR, val, false, lmp);
+    if (!(integral == 0.0 || integral >= 1.0))
+      error->all(FLERR, "{}: integral (servo integral time in steps) must be 0 (off) or >= 1, "
+                 "got {}", who, val);
+    if (integral == 0.0)
+      for (double &u : drift) u = 0.0;
+  } else if (key == "vmax") {
+    vmax_user = utils::numeric(FLERR, val, false, lmp);
+    if (!(vmax_user > 0.0)) error->all(FLERR, "{}: vmax must be > 0 m/s, got {}", who, val);
+  } else {    // iso_tol
+    iso_tol = utils::numeric(FLERR, arg[1], false, lmp);
+    iso_hold = utils::inumeric(FLERR, arg[2], false, lmp);
+    if (!(iso_tol > 0.0) || iso_hold < 1)
+      error->all(FLERR, "{}: iso_tol needs a tolerance > 0 and a number of steps >= 1, got {} {}",
+                 who, arg[1], arg[2]);
+    done = 0;
+    hold_count = 0;
+  }
+  return 1 + nval;
+}
+
+/* ----------------------------------------------------------------------
+   fix_modify ID stage iso|shear, or any setting of apply_setting()
 ------------------------------------------------------------------------- */
 
 int FixWallTriaxial::modify_param(int narg, char **arg)
 {
-  if (narg < 2) return 0;
-  const std::string key = arg[0];
-  if (key == "stage") {
+  if (narg < 1) return 0;
+  if (strcmp(arg[0], "stage") == 0) {
+    if (narg < 2) error->all(FLERR, "fix_modify wall/triaxial: keyword stage needs 1 value(s)");
     set_stage(arg[1], "fix_modify stage");
     return 2;
   }
-  if (key == "rate") {
-    rate = utils::numeric(FLERR, arg[1], false, lmp);
-    if (!(rate > 0.0))
-      error->all(FLERR, "fix_modify wall/triaxial: rate (axial strain rate) must be > 0 1/s, "
-                 "got {}", arg[1]);
-    return 2;
-  }
-  if (key == "strain_max") {
-    strain_max = utils::numeric(FLERR, arg[1], false, lmp);
-    if (!(strain_max > 0.0 && strain_max < 1.0))
-      error->all(FLERR, "fix_modify wall/triaxial: strain_max must be in (0, 1), got {}", arg[1]);
-    done = 0;
-    return 2;
-  }
-  if (key == "sigma") {
-    sigma = utils::numeric(FLERR, arg[1], false, lmp);
-    if (!(sigma > 0.0))
-      error->all(FLERR, "fix_modify wall/triaxial: sigma (confining stress) must be > 0 Pa, "
-                 "got {}", arg[1]);
-    done = 0;
-    hold_count = 0;
-    return 2;
-  }
-  if (key == "gain") {
-    gain = utils::numeric(FLERR, arg[1], false, lmp);
-    if (!(gain > 0.0 && gain <= 1.0))
-      error->all(FLERR, "fix_modify wall/triaxial: gain must be in (0, 1], got {}", arg[1]);
-    return 2;
-  }
-  if (key == "integral") {
-    integral = utils::numeric(FLERR, arg[1], false, lmp);
-    if (!(integral == 0.0 || integral >= 1.0))
-      error->all(FLERR, "fix_modify wall/triaxial: integral (servo integral time in steps) must "
-                 "be 0 (off) or >= 1, got {}", arg[1]);
-    if (integral == 0.0)
-      for (double &u : drift) u = 0.0;
-    return 2;
-  }
-  if (key == "vmax") {
-    vmax_user = utils::numeric(FLERR, arg[1], false, lmp);
-    if (!(vmax_user > 0.0))
-      error->all(FLERR, "fix_modify wall/triaxial: vmax must be > 0 m/s, got {}", arg[1]);
-    return 2;
-  }
-  if (key == "iso_tol") {
-    if (narg < 3) error->all(FLERR, "fix_modify wall/triaxial: iso_tol needs a tolerance and steps");
-    iso_tol = utils::numeric(FLERR, arg[1], false, lmp);
-    iso_hold = utils::inumeric(FLERR, arg[2], false, lmp);
-    if (!(iso_tol > 0.0) || iso_hold < 1)
-      error->all(FLERR, "fix_modify wall/triaxial: iso_tol needs a tolerance > 0 and a number of "
-                 "steps >= 1, got {} {}", arg[1], arg[2]);
-    done = 0;
-    hold_count = 0;
-    return 3;
-  }
-  return 0;
+  return apply_setting(narg, arg, "fix_modify wall/triaxial");
 }
 
 /* ---------------------------------------------------------------------- */

@@ -75,6 +75,7 @@ class FixWallTriaxial : public Fix {
   double strain(int d) const { return (len0[d] - length(d)) / len0[d]; }
   void check_enclosed();
   void set_stage(const char *, const char *where);
+  int apply_setting(int narg, char **arg, const char *who);
 };
 
 }    // namespace LAMMPS_NS

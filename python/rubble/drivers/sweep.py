@@ -15,8 +15,9 @@ and returning a JSON-able dict):
 
 - ``triaxial``: params ``mu_s, beta, c, sigma3``; returns at least ``E, nu, sigma1_peak,
   sigma3, I1, sqrtJ2`` (the failure point).
-- ``spinup``: params ``mu_s, beta, c, rho_bulk``; returns at least ``T_c`` (hours) and the
-  failure point ``I1, sqrtJ2`` of the critical RVE.
+- ``spinup``: params ``mu_s, beta, c, rho_bulk`` and optionally the gravity solver
+  ``grav_mode, theta, grav_every`` (passed to inputs/spinup/in.spinup as they are); returns at
+  least ``T_c`` (hours) and the failure point ``I1, sqrtJ2`` of the critical RVE.
 - any ``module:function`` given with ``--runner`` (used by the tests with a synthetic model).
 """
 
@@ -585,6 +586,8 @@ class _FileLock:
 TRIAXIAL_PRESETS = {"test": ("tiny", 0.1, 0.04), "low": ("small", 0.1, 0.06),
                     "paper": ("paper", 0.05, 0.10)}
 # sweep preset -> (body preset, spin-up rate s/s, T_c tolerance s, hold time s)
+# grid keys passed to the spin-up deck as they are: the gravity solver of fix gravity/tree
+SPINUP_SOLVER_KEYS = ("grav_mode", "theta", "grav_every")
 SPINUP_PRESETS = {"test": ("tiny", 0.3, 300.0, 2000.0), "low": ("low", 0.1, 120.0, 4000.0),
                   "paper": ("paper", 0.01, 60.0, 8000.0)}
 
@@ -622,6 +625,8 @@ def spinup_case(params: dict, preset: str, workdir: Path, nprocs: int) -> dict:
         S.ensure_body(body_preset, bodies_dir, nprocs=nprocs)
     v = dict(mu_S=params["mu_s"], beta=params["beta"], c=params["c"], rho_B=params["rho_bulk"],
              rate=params.get("rate", rate))
+    # optional grid keys for the gravity solver (inputs/spinup/in.spinup variables)
+    v.update({k: params[k] for k in SPINUP_SOLVER_KEYS if k in params})
     path = S.run_spinup(Path(workdir) / "path", body_preset, bodies_dir, v, nprocs=nprocs)
     if not path.get("released"):
         raise RuntimeError(f"the body did not disrupt on the path (alpha1 {path['alpha1_end']})")

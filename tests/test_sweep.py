@@ -179,3 +179,36 @@ def test_spinup_case_passes_the_gravity_solver_keys_to_the_deck(tmp_path, monkey
     assert not {"grav_mode", "theta", "grav_every"} & set(seen[1])
     # the case directory name keeps the solver apart from the tree-mode case of the same set
     assert sweep.case_id(dict(base, grav_mode="fmm")) != sweep.case_id(base)
+
+
+def _fake_sweep(outdir, cases, values):
+    sweep.write_json_atomic(outdir / "sweep.json", dict(kind="spinup", runner=None,
+                                                        preset="test", cases=cases))
+    for c, v in zip(cases, values):
+        sweep.write_json_atomic(sweep.result_path(outdir, c), dict(params=c, result=dict(T_c=v)))
+
+
+def test_compare_pairs_cases_across_solver_settings(tmp_path):
+    """sweep compare matches the cases of two sweeps on their parameters without the solver
+    keys and reports the differences (known here), the count within a tolerance and a plot."""
+    base = [dict(mu_s=m, beta=0.5, c=0.0, rho_bulk=r) for m in (0.5, 1.0) for r in (1800.0, 2400.0)]
+    tree = [3.0, 2.6, 3.2, 2.8]
+    shift = [0.01, -0.02, 0.5, 0.0]
+    _fake_sweep(tmp_path / "tree", base, tree)
+    # the other sweep has one case fewer and the solver key on every case
+    other = [dict(c, grav_mode="fmm") for c in base[:3]]
+    _fake_sweep(tmp_path / "fmm", other, [t + d for t, d in zip(tree, shift)])
+    c = sweep.compare(tmp_path / "tree", tmp_path / "fmm", tol=0.05, plot=tmp_path / "c.png")
+    assert c["quantity"] == "T_c" and c["n"] == 3 and c["within"] == 2
+    assert c["mean"] == pytest.approx((0.01 - 0.02 + 0.5) / 3)
+    assert c["max_abs"] == pytest.approx(0.5)
+    assert (tmp_path / "c.png").stat().st_size > 1000
+    r = rubble_cli(["sweep", "compare", "--outdir", str(tmp_path / "tree"), "--other",
+                    str(tmp_path / "fmm"), "--tol", "0.05"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "3 matched cases" in r.stdout and "2 of 3 within +-0.05" in r.stdout
+    # nothing in common is a clear user error
+    _fake_sweep(tmp_path / "none", [dict(mu_s=0.3, beta=0.5, c=0.0, rho_bulk=1800.0)], [3.0])
+    bad = rubble_cli(["sweep", "compare", "--outdir", str(tmp_path / "tree"), "--other",
+                      str(tmp_path / "none")], tmp_path)
+    assert bad.returncode != 0 and "no case of" in bad.stderr

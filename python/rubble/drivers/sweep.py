@@ -55,6 +55,10 @@ TRIAXIAL_PRESSURES = (50e3, 100e3, 200e3)
 SPINUP_DENSITIES = (1800.0, 2400.0, 3000.0)
 
 
+# grid keys passed to the spin-up deck as they are: the gravity solver of fix gravity/tree
+SPINUP_SOLVER_KEYS = ("grav_mode", "theta", "grav_every")
+
+
 def triaxial_parameter_sets() -> List[dict]:
     """SPEC 9, triaxial: mu_S x beta with c = 0, then the cohesion series at mu_S = beta = 0.5."""
     sets = [dict(mu_s=m, beta=b, c=0.0) for m in (0.3, 0.5, 1.0) for b in (0.3, 0.5, 0.7, 1.0)]
@@ -463,12 +467,86 @@ def theory_figure(spin_dir: Path, tri_dir: Path, path: Path, a: float = 500.0,
 
 # ----------------------------------------------------------------------------- command line
 
+# ----------------------------------------------------------------------------- two sweeps
+
+def _finished(outdir: Path) -> List[dict]:
+    meta = json.loads((Path(outdir) / "sweep.json").read_text())
+    return [json.loads(result_path(Path(outdir), c).read_text()) for c in meta["cases"]
+            if result_path(Path(outdir), c).exists()]
+
+
+def compare(outdir: Path, other: Path, quantity: Optional[str] = None, tol: float = 0.0,
+            ignore: Sequence[str] = SPINUP_SOLVER_KEYS, plot: Optional[Path] = None,
+            labels: Optional[Sequence[str]] = None) -> dict:
+    """Case-by-case differences of one result between two sweeps of the same grid.
+
+    Cases are matched on their parameters without the keys in ``ignore`` (by default the
+    gravity-solver keys, so a tree-mode sweep pairs with its fmm twin); ``quantity`` is a
+    numeric entry of result.json (default ``T_c`` for spin-up, ``q_peak`` for triaxial).
+    Returns the pairs and a summary: mean and RMS of (other - outdir), median |difference|
+    and, with ``tol`` > 0, how many pairs differ by no more than ``tol``. ``plot`` draws other
+    against outdir with the line of equality and the +-tol band; ``labels`` name the two sweeps
+    on its axes (default: their directory names).
+    """
+    a, b = _finished(outdir), _finished(other)
+    kind = json.loads((Path(outdir) / "sweep.json").read_text())["kind"]
+    q = quantity or ("T_c" if kind == "spinup" else "q_peak")
+
+    def key(r):
+        return tuple(sorted((k, v) for k, v in r["params"].items() if k not in ignore))
+
+    bmap = {key(r): r for r in b}
+    pairs = []
+    for r in a:
+        s = bmap.get(key(r))
+        if s is None or q not in r["result"] or q not in s["result"]:
+            continue
+        x, y = float(r["result"][q]), float(s["result"][q])
+        if math.isfinite(x) and math.isfinite(y):
+            pairs.append(dict(params=dict(key(r)), a=x, b=y, diff=y - x))
+    if not pairs:
+        raise ValueError(f"no case of {other} matches one of {outdir} with a finite {q!r}")
+    d = np.array([p["diff"] for p in pairs])
+    out = dict(quantity=q, n=len(pairs), mean=float(d.mean()), rms=float(np.sqrt(np.mean(d**2))),
+               median_abs=float(np.median(np.abs(d))), max_abs=float(np.abs(d).max()),
+               pairs=pairs)
+    if tol > 0:
+        out.update(tol=tol, within=int(np.sum(np.abs(d) <= tol)))
+    if plot is not None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        x = np.array([p["a"] for p in pairs])
+        y = np.array([p["b"] for p in pairs])
+        fig, ax = plt.subplots(figsize=(4.8, 4.4))
+        lo, hi = min(x.min(), y.min()), max(x.max(), y.max())
+        pad = 0.05 * (hi - lo or 1.0)
+        t = np.linspace(lo - pad, hi + pad, 2)
+        ax.plot(t, t, "k-", lw=0.8, label="equal")
+        if tol > 0:
+            ax.fill_between(t, t - tol, t + tol, color="0.85", label=f"+-{tol:g}")
+        ax.plot(x, y, "o", ms=4)
+        la, lb = labels or (Path(outdir).name, Path(other).name)
+        ax.set_xlabel(f"{q}: {la}")
+        ax.set_ylabel(f"{q}: {lb}")
+        ax.set_title(f"{len(pairs)} cases: within {out.get('within', '-')}, "
+                     f"median |diff| {out['median_abs']:.3g}", fontsize=9)
+        ax.legend(fontsize=8, loc="upper left")
+        fig.tight_layout()
+        fig.savefig(plot, dpi=120)
+        plt.close(fig)
+    return out
+
+
 EXAMPLES = """examples:
   rubble sweep run --grid triaxial --preset test --outdir sweeps/tri -j 2
   rubble sweep run --grid spinup --preset low --outdir sweeps/spin -j 1 -np 2
   rubble sweep run --grid my-grid.json --outdir sweeps/mine
   rubble sweep slurm --grid spinup --preset paper -np 64 --outdir /scratch/me/spin
   rubble sweep collect --outdir sweeps/tri
+  rubble sweep compare --outdir sweeps/spin --other sweeps/spin-fmm --tol 0.0833 --plot cmp.png
 """
 
 
@@ -508,6 +586,25 @@ def _cmd_collect(args) -> int:
     out = Path(args.outdir)
     agg = collect(out)
     print((out / f"{agg['kind']}_table.md").read_text())
+    return 0
+
+
+def _cmd_compare(args) -> int:
+    c = compare(Path(args.outdir), Path(args.other), args.quantity, args.tol,
+                plot=Path(args.plot) if args.plot else None, labels=args.labels)
+    print(f"| case | {c['quantity']} ({Path(args.outdir).name}) | ({Path(args.other).name}) "
+          f"| difference |\n|---|---:|---:|---:|")
+    for p in c["pairs"]:
+        name = ", ".join(f"{k} {v:g}" if isinstance(v, (int, float)) else f"{k} {v}"
+                         for k, v in p["params"].items())
+        print(f"| {name} | {p['a']:.4g} | {p['b']:.4g} | {p['diff']:+.3g} |")
+    line = (f"\n{c['n']} matched cases: mean difference {c['mean']:+.3g}, RMS {c['rms']:.3g}, "
+            f"median |difference| {c['median_abs']:.3g}, largest {c['max_abs']:.3g}")
+    if "within" in c:
+        line += f"; {c['within']} of {c['n']} within +-{c['tol']:g}"
+    print(line)
+    if args.plot:
+        print(f"wrote {args.plot}")
     return 0
 
 
@@ -554,6 +651,17 @@ def register(sub) -> None:
     q.add_argument("--out", default="spin_vs_theory.png")
     q.set_defaults(func=_cmd_theory)
 
+    q = s.add_parser("compare", help="case-by-case differences of one result between two sweeps")
+    q.add_argument("--outdir", required=True, help="the reference sweep directory")
+    q.add_argument("--other", required=True, help="the sweep to compare with it")
+    q.add_argument("--quantity", default=None,
+                   help="result entry (default T_c for spin-up, q_peak for triaxial)")
+    q.add_argument("--tol", type=float, default=0.0, help="count the pairs within +-tol")
+    q.add_argument("--plot", default=None, help="scatter plot of the pairs (PNG)")
+    q.add_argument("--labels", nargs=2, metavar=("REF", "OTHER"), default=None,
+                   help="axis labels of the plot (default: the directory names)")
+    q.set_defaults(func=_cmd_compare)
+
     q = s.add_parser("collect", help="aggregate finished cases into tables and figures")
     q.add_argument("--outdir", required=True)
     q.set_defaults(func=_cmd_collect)
@@ -586,8 +694,6 @@ class _FileLock:
 TRIAXIAL_PRESETS = {"test": ("tiny", 0.1, 0.04), "low": ("small", 0.1, 0.06),
                     "paper": ("paper", 0.05, 0.10)}
 # sweep preset -> (body preset, spin-up rate s/s, T_c tolerance s, hold time s)
-# grid keys passed to the spin-up deck as they are: the gravity solver of fix gravity/tree
-SPINUP_SOLVER_KEYS = ("grav_mode", "theta", "grav_every")
 SPINUP_PRESETS = {"test": ("tiny", 0.3, 300.0, 2000.0), "low": ("low", 0.1, 120.0, 4000.0),
                   "paper": ("paper", 0.01, 60.0, 8000.0)}
 

@@ -9,7 +9,10 @@ Prints (as Markdown tables):
    particle and the speed-up over direct summation;
 2. the cost exponent fitted in N between 8000 and 64000 for every setting;
 3. the effect of the refresh interval k on the trajectory of a settled, spinning body over one
-   spin period (4 h): position error against the k = 1 run and time saved.
+   spin period (4 h): position error against the k = 1 run and time saved;
+4. with ``--body FILE`` (repeatable): the same error and cost figures on prepared bodies (data
+   files written by ``rubble spinup prepare``: touching, polydisperse spheres), to check that the
+   random-ball figures carry over to the configurations the spin-up runs use.
 
 Times are the best of several evaluations of the same configuration, as measured by the fix
 itself (vector entries 2 and 12): wall-clock time and the processor time of the process. The
@@ -22,6 +25,7 @@ Usage::
 
     python bench/gravity_tree.py            # full run (several minutes on 2 cores)
     python bench/gravity_tree.py --quick    # about a minute
+    python bench/gravity_tree.py --bodies-only --body bodies/low/body.data
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from __future__ import annotations
 import argparse
 import platform
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -56,6 +61,22 @@ def ball(lmp, n, seed=12345, radius=500.0):
     """)
 
 
+def body(lmp, path):
+    """A prepared body (data file of rubble spinup prepare) in an open box."""
+    lmp.commands_string(f"""
+        clear
+        units si
+        atom_style sphere
+        boundary f f f
+        read_data {path}
+        set group all density 3000
+        pair_style zero 100
+        pair_coeff * *
+        neighbor 10 bin
+        thermo 0
+    """)
+
+
 def forces_by_id(lmp):
     n = lmp.get_natoms()
     f = np.array(lmp.numpy.extract_atom("f")[:n]).copy()
@@ -77,10 +98,13 @@ def evaluate(lmp, args, repeats):
     return f, min(wall), min(cpu), vec
 
 
-def error_table(lmp, sizes, settings, repeats):
+def error_table(lmp, sizes, settings, repeats, scene=None):
+    """Error and cost rows per scene: random balls of ``sizes`` particles, or with ``scene`` a
+    list of (label, setup) where setup(lmp) builds the scene."""
     rows, times, direct_t = [], {}, {}
-    for n in sizes:
-        ball(lmp, n)
+    scenes = scene or [(n, lambda lmp, n=n: ball(lmp, n)) for n in sizes]
+    for n, setup in scenes:
+        setup(lmp)
         fref, wd, td, _ = evaluate(lmp, "mode direct", max(2, repeats - 1))
         direct_t[n] = (wd, td)
         norm = np.linalg.norm(fref, axis=1)
@@ -88,7 +112,7 @@ def error_table(lmp, sizes, settings, repeats):
             f, w, t, vec = evaluate(lmp, f"mode {mode} theta {th}", repeats)
             e = np.linalg.norm(f - fref, axis=1) / norm
             rows.append((n, mode, th, np.sqrt(np.mean(e**2)), np.percentile(e, 99), 1e3 * w,
-                         1e3 * t, vec[6], vec[8], vec[10], td / t))
+                         1e3 * t, vec[6], vec[8], vec[10], td / t, int(vec[9])))
             times[(n, mode, th)] = t
         print(f"  N = {n}: direct {1e3 * wd:.1f} ms wall, {1e3 * td:.1f} ms processor",
               flush=True)
@@ -151,10 +175,26 @@ def spin_body(lmp, k, nsteps, radius, spacing):
     return x[np.argsort(tag)], wall, tgrav, nev, dt, n
 
 
+def body_table(lmp, files, settings, repeats):
+    scenes = [(Path(f).parent.name, lambda lmp, f=f: body(lmp, f)) for f in files]
+    rows, _, direct_t = error_table(lmp, [], settings, repeats, scene=scenes)
+    print("\n| body | N | mode | theta | RMS rel. error | 99% rel. error | ms / eval (processor) "
+          "| particle terms / particle | cell-cell / particle | speed-up vs direct |")
+    print("|---|---:|---|---:|---:|---:|---:|---:|---:|---:|")
+    for label, mode, th, rms, p99, w, ms, inter, cells, cc, sp, n in rows:
+        print(f"| {label} | {n} | {mode} | {th} | {rms:.2e} | {p99:.2e} | {ms:.1f} | {inter:.0f} "
+              f"| {cc:.1f} | {sp:.1f} |")
+    print()
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
                                  epilog="example: python bench/gravity_tree.py --quick")
     ap.add_argument("--quick", action="store_true", help="small sizes (about a minute)")
+    ap.add_argument("--body", action="append", default=[],
+                    help="also measure on this prepared body data file (repeatable)")
+    ap.add_argument("--bodies-only", action="store_true",
+                    help="only the --body table (skip the balls and the refresh interval)")
     args = ap.parse_args()
     if args.quick:
         sizes, repeats = [2000, 8000, 18000], 2
@@ -169,13 +209,18 @@ def main():
     print(f"# fix gravity/tree benchmark ({platform.machine()}, {platform.processor() or ''}"
           f" 1 MPI rank, LAMMPS {runtime.lammps_version()})\n")
     lmp = runtime.lammps_instance()
+    if args.body:
+        body_table(lmp, args.body, settings, repeats)
+        if args.bodies_only:
+            lmp.close()
+            return
     rows, times, direct_t = error_table(lmp, sizes, settings, repeats)
 
     print("\n| N | mode | theta | RMS rel. error | 99% rel. error | ms / eval (wall) "
           "| ms / eval (processor) | particle terms / particle | of which cells "
           "| cell-cell / particle | speed-up vs direct |")
     print("|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for n, mode, th, rms, p99, w, ms, inter, cells, cc, sp in rows:
+    for n, mode, th, rms, p99, w, ms, inter, cells, cc, sp, _ in rows:
         print(f"| {n} | {mode} | {th} | {rms:.2e} | {p99:.2e} | {w:.1f} | {ms:.1f} | {inter:.0f} "
               f"| {cells:.0f} | {cc:.1f} | {sp:.1f} |")
     print("\n| N | direct summation, ms / eval (wall) | (processor) |\n|---:|---:|---:|")

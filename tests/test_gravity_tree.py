@@ -116,11 +116,12 @@ def test_ball_of_10000_rms_error_below_1e3_at_default_settings(lmp):
 def test_fmm_against_numpy_sum_exact_at_theta0_and_converging_with_order_and_theta(lmp):
     """mode fmm (cell-cell interactions into local Taylor expansions) against a numpy sum.
 
-    Small leaves and groups (4 and 16) make a 400-particle ball use cell-cell interactions at
+    Small leaves and groups (4 and 16) make a 1,500-particle ball use cell-cell interactions at
     several levels of the tree, so the expansions, their shifts down the tree and their
-    evaluation are all exercised against the exact sum.
+    evaluation are all exercised against the exact sum. (Cells of at most 4 particles stay out
+    of the groups' expansions, so a 400-particle ball would have too few.)
     """
-    n = 400
+    n = 1500
     _scene(lmp, n, polydisperse=True)
     x = _by_id(lmp, "x")
     m = _by_id(lmp, "rmass")
@@ -162,6 +163,44 @@ def test_fmm_ball_of_10000_rms_error_below_1e3_at_default_settings(lmp):
     assert rms < 1e-3, f"RMS relative force error {rms:.3g} of mode fmm"
     assert vf[10] > 1.0 and vf[6] < 0.1 * n
     assert vf[1] < vd[1]
+
+
+@pytest.fixture(scope="module")
+def demo_body(tmp_path_factory):
+    """The demo body (716 touching spheres of radii 26-78 m, collapsed under its own gravity):
+    the kind of configuration the spin-up runs evaluate."""
+    from rubble import bodies
+
+    out = tmp_path_factory.mktemp("bodies")
+    bodies.prepare("demo", out, seed=1, log=lambda *a, **k: None)
+    return out / "demo" / "body.data"
+
+
+def test_fmm_on_a_prepared_body_is_as_exact_as_tree(lmp, demo_body):
+    """On a packing of unequal spheres, cells of one or two big particles must not go into a
+    group's expansion: taken there just beyond the criterion, they made mode fmm 2.5x less exact
+    than mode tree at the same theta (RMS 1.05e-3 against 4.1e-4 on this body)."""
+    lmp.commands_string(f"""
+        units si
+        atom_style sphere
+        boundary f f f
+        read_data {demo_body}
+        set group all density 3000
+        pair_style zero 100
+        pair_coeff * *
+        neighbor 10 bin
+    """)
+    m = _by_id(lmp, "rmass")
+    assert m.max() / m.min() > 10.0    # radii 26-78 m: masses over a factor ~27
+    fref, _, _ = _gravity(lmp, "mode direct")
+    rms = {}
+    for mode in ("tree", "fmm"):
+        f, _, vec = _gravity(lmp, f"mode {mode} theta 0.5")
+        rms[mode] = np.sqrt(np.mean(_relerr(f, fref) ** 2))
+        if mode == "fmm":
+            assert vec[10] > 0.1    # cell-cell terms are used
+    assert rms["tree"] < 1e-3 and rms["fmm"] < 1e-3, rms
+    assert rms["fmm"] < 1.5 * rms["tree"], rms
 
 
 # 3 -------------------------------------------------------------------------------------------

@@ -177,7 +177,7 @@ def spin_body(lmp, k, nsteps, radius, spacing):
 
 def body_table(lmp, files, settings, repeats):
     scenes = [(Path(f).parent.name, lambda lmp, f=f: body(lmp, f)) for f in files]
-    rows, _, direct_t = error_table(lmp, [], settings, repeats, scene=scenes)
+    rows, _, _ = error_table(lmp, [], settings, repeats, scene=scenes)
     print("\n| body | N | mode | theta | RMS rel. error | 99% rel. error | ms / eval (processor) "
           "| particle terms / particle | cell-cell / particle | speed-up vs direct |")
     print("|---|---:|---|---:|---:|---:|---:|---:|---:|---:|")

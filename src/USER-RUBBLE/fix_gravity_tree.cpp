@@ -1352,11 +1352,11 @@ void FixGravityTree::walk_group(int g, const int *src, int nsrc, bool m2l)
       const Cell &c = cl[n];
       // The cell-cell test is about the group's expansion centre (its centre of mass) and
       // radius b_max, as in dual_walk(); the particle-cell test only needs every particle of
-      // the group outside crit, so it uses the group's tighter bounding sphere
-      // Cells of at most `small` particles are never taken into the expansion: a point-like
-      // source just beyond the group's acceptance radius carries the full truncation error of
-      // the expansion across the group, and in a packing of unequal spheres such cells hold
-      // the heaviest particles (one or two big ones); their pairs are exact and cheap.
+      // the group outside crit, so it uses the group's tighter bounding sphere. Cells of at
+      // most `small` particles are never taken into the expansion: a point-like source just
+      // beyond the group's acceptance radius carries the full truncation error of the
+      // expansion across the group, and in a packing of unequal spheres such cells hold the
+      // heaviest particles (one or two big ones); their pairs are exact and cheap.
       const double far = c.crit + cg.crit;
       const double reach = c.crit + rb;
       const double db2 = sq(c.com[0] - gb[0]) + sq(c.com[1] - gb[1]) + sq(c.com[2] - gb[2]);

@@ -286,12 +286,18 @@ def _fmt(x, spec=".3g"):
     return format(x, spec)
 
 
+def finished_results(outdir: Path):
+    """The sweep's metadata (sweep.json) and the results of its finished cases, in grid order."""
+    outdir = Path(outdir)
+    meta = json.loads((outdir / "sweep.json").read_text())
+    return meta, [json.loads(result_path(outdir, c).read_text()) for c in meta["cases"]
+                  if result_path(outdir, c).exists()]
+
+
 def collect(outdir: Path, write: bool = True) -> dict:
     """Aggregate the finished cases of a sweep into tables (CSV, Markdown) and figures."""
-    meta = json.loads((outdir / "sweep.json").read_text())
+    meta, results = finished_results(outdir)
     kind = meta["kind"]
-    results = [json.loads(result_path(outdir, c).read_text()) for c in meta["cases"]
-               if result_path(outdir, c).exists()]
     inner = "sigma3" if kind == "triaxial" else "rho_bulk"
     if kind == "spinup":
         results = _cohesive_failure_points(results)
@@ -465,15 +471,7 @@ def theory_figure(spin_dir: Path, tri_dir: Path, path: Path, a: float = 500.0,
     return path
 
 
-# ----------------------------------------------------------------------------- command line
-
 # ----------------------------------------------------------------------------- two sweeps
-
-def _finished(outdir: Path) -> List[dict]:
-    meta = json.loads((Path(outdir) / "sweep.json").read_text())
-    return [json.loads(result_path(Path(outdir), c).read_text()) for c in meta["cases"]
-            if result_path(Path(outdir), c).exists()]
-
 
 def compare(outdir: Path, other: Path, quantity: Optional[str] = None, tol: float = 0.0,
             ignore: Sequence[str] = SPINUP_SOLVER_KEYS, plot: Optional[Path] = None,
@@ -488,9 +486,9 @@ def compare(outdir: Path, other: Path, quantity: Optional[str] = None, tol: floa
     against outdir with the line of equality and the +-tol band; ``labels`` name the two sweeps
     on its axes (default: their directory names).
     """
-    a, b = _finished(outdir), _finished(other)
-    kind = json.loads((Path(outdir) / "sweep.json").read_text())["kind"]
-    q = quantity or ("T_c" if kind == "spinup" else "q_peak")
+    meta, a = finished_results(outdir)
+    _, b = finished_results(other)
+    q = quantity or ("T_c" if meta["kind"] == "spinup" else "q_peak")
 
     def key(r):
         return tuple(sorted((k, v) for k, v in r["params"].items() if k not in ignore))
@@ -539,6 +537,8 @@ def compare(outdir: Path, other: Path, quantity: Optional[str] = None, tol: floa
         plt.close(fig)
     return out
 
+
+# ----------------------------------------------------------------------------- command line
 
 EXAMPLES = """examples:
   rubble sweep run --grid triaxial --preset test --outdir sweeps/tri -j 2

@@ -448,17 +448,14 @@ def theory_figure(spin_dir: Path, tri_dir: Path, path: Path, a: float = 500.0,
 
     tri = {(r["mu_s"], r["beta"]): r for r in collect(tri_dir, write=False)["rows"]
            if r.get("c", 0) == 0 and r.get("phi") is not None}
-    meta = json.loads((spin_dir / "sweep.json").read_text())
+    meta, results = finished_results(spin_dir)
     measured = []
-    for c in meta["cases"]:
-        rp = result_path(spin_dir, c)
-        if c.get("c", 0) != 0 or not rp.exists():
-            continue
+    for r in results:
+        c = r["params"]
         t = tri.get((c["mu_s"], c["beta"]))
-        if t is None:
+        if c.get("c", 0) != 0 or t is None:
             continue
-        res = json.loads(rp.read_text())["result"]
-        w = 2 * math.pi / res["T_c_s"]
+        w = 2 * math.pi / r["result"]["T_c_s"]
         measured.append(dict(phi=t["phi"], phi_err=(t["phi"] - t["phi_lo"], t["phi_hi"] - t["phi"]),
                              omega_hat=float(theory.omega_hat(w, c["rho_bulk"]))))
     if measured:

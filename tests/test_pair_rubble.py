@@ -10,6 +10,8 @@ decompositions and across restarts.
 from __future__ import annotations
 
 import math
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -376,6 +378,62 @@ run 20000
             assert np.all(size / (fn * (1.0 if m[0] == "ftx" else lever)) < 1e-9), m
 
 
+def _rotation(axis, angle):
+    u = np.asarray(axis, float) / np.linalg.norm(axis)
+    k = np.array([[0, -u[2], u[1]], [u[2], 0, -u[0]], [-u[1], u[0], 0]])
+    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * (k @ k)
+
+
+def test_loaded_springs_turn_with_a_rigidly_rotating_pair(tmp_path):
+    # eq. (9): sliding, rolling and twisting springs are loaded (sphere 2 spins in place against
+    # sphere 1), then the pair turns rigidly once about an axis oblique to its normal in 20,000
+    # steps. In the turning frame every spring must keep its vector. The transport by the
+    # minimal rotation n0 -> n and a turn by the mean spin errs by O(dt^2) per turn (~1e-8
+    # here); a projection on the new plane with a first-order turn drifts by O(dt) (~5e-4).
+    r, kn, period, nturn = 0.01, 1e6, 0.01, 20000
+    dt = period / nturn
+    x2 = 2 * r * 0.995
+    axis = (0.3, -0.5, 0.8)
+    script = header(box=1.0) + f"""
+create_atoms 1 single 0 0 0
+create_atoms 1 single {x2} 0 0
+set group all diameter {2 * r} density {RHO}
+pair_style rubble dt_stop 0 dt_warn 0
+pair_coeff * * kn {kn} mu_s 0.5 beta 0.7 c 0
+neighbor {0.2 * r} bin
+timestep {dt}
+group one id 1
+group two id 2
+fix hold one move linear 0 0 0
+fix spin two move rotate {x2} 0 0 0.3 1 0.5 0.5
+run 40
+unfix hold
+unfix spin
+fix turn all move rotate {x2 / 2} 0 0 {axis[0]} {axis[1]} {axis[2]} {period}
+{contact_dump_lines(nturn // 4)}
+run {nturn}
+"""
+    run_lammps(script, tmp_path)
+    frames = [f for f in read_dump(tmp_path / "contacts.dump") if f.timestep > 40]
+    assert [f.timestep for f in frames] == [5000, 10000, 15000, 20000]
+    fn = frames[0]["fn"][0]
+    assert fn == pytest.approx(kn * 0.005 * 2 * r, rel=1e-6)
+    body = []
+    for f in frames:
+        back = _rotation(axis, -2 * math.pi * (f.timestep - 40) / nturn)
+        vecs = [np.array([f[c + "x"][0], f[c + "y"][0], f[c + "z"][0]]) for c in ("n", "ft", "mr", "mt")]
+        body.append([back @ v for v in vecs])
+    n0, ft0, mr0, mt0 = body[0]
+    # all three springs are loaded, below their caps (no dashpot under rigid motion)
+    assert np.linalg.norm(ft0) > 1e-3 * fn and np.linalg.norm(mr0) > 1e-3 * fn * 0.7 * r / 2
+    assert np.linalg.norm(mt0) > 1e-3 * fn * 0.7 * r / 2
+    assert not any(f["slide"][0] or f["roll"][0] or f["twist"][0] for f in frames)
+    for n, ft, mr, mt in body[1:]:
+        assert np.linalg.norm(n - n0) < 1e-9    # the frame is the pair's
+        for v, v0 in ((ft, ft0), (mr, mr0), (mt, mt0)):
+            assert np.linalg.norm(v - v0) < 1e-7 * np.linalg.norm(v0)
+
+
 @pytest.mark.parametrize("lever_term", ["yes", "no"])
 def test_rolling_velocity_lever_arm_term(tmp_path, lever_term):
     # sphere 2 (radius 2/3 of sphere 1) slides past sphere 1 without spin, both moved by fix
@@ -624,6 +682,46 @@ run 500
     resumed = final_dump(tmp_path, "resumed.dump")
     assert np.max(np.abs(straight[1] - resumed[1])) <= 1e-12 * np.abs(straight[1]).max()
     assert np.max(np.abs(straight[0] - resumed[0])) <= 1e-12 * np.abs(straight[0]).max()
+
+
+def test_restart_file_without_stored_normals_reads(tmp_path):
+    # tests/data/legacy_history: a restart file of the earlier history layout (7 values per
+    # contact, no normal), written with loaded springs at rest. It must read, give the forces
+    # it was written with, keep them while the pair stays at rest (the first step projects and
+    # rescales, later steps rotate from the stored normal), and write the current layout.
+    data = Path(__file__).parent / "data" / "legacy_history"
+    written = read_dump(data / "legacy.dump")[0]
+    cols = ("fn", "ftx", "fty", "ftz", "mrx", "mry", "mrz", "mtx", "mty", "mtz")
+    dump = ("compute cc all rubble/contacts " + " ".join(cols) + "\n"
+            "dump dc all local {every} {name} c_cc[*]\n"
+            "dump_modify dc format float %.17g "
+            + " ".join(f"colname {k + 1} {c}" for k, c in enumerate(cols)))
+    shutil.copy(data / "legacy_history.restart", tmp_path)
+    run_lammps(f"""
+newton off
+read_restart legacy_history.restart
+comm_modify vel yes
+neighbor 0.002 bin
+{dump.format(every=500, name="after.dump")}
+dump_modify dc first yes
+run 1000
+write_restart current.restart
+""", tmp_path, name="in.a")
+    run_lammps(f"""
+newton off
+read_restart current.restart
+comm_modify vel yes
+neighbor 0.002 bin
+{dump.format(every=1, name="again.dump")}
+run 0
+""", tmp_path, name="in.b")
+    frames = read_dump(tmp_path / "after.dump") + read_dump(tmp_path / "again.dump")
+    assert [f.timestep for f in frames] == [40, 500, 1000, 1040]
+    scale = written["fn"][0]
+    assert np.linalg.norm([written[c][0] for c in cols[1:4]]) > 1e-3 * scale
+    for f in frames:
+        for c in cols:
+            assert f[c][0] == pytest.approx(written[c][0], abs=1e-12 * scale), (f.timestep, c)
 
 
 @pytest.mark.parametrize("spin", [3.0, 30000.0])

@@ -22,9 +22,9 @@ static constexpr int INITIAL_PARTNERS = 12;
 
 FixRubbleHistory::FixRubbleHistory(LAMMPS *lmp, int narg, char **arg) :
     Fix(lmp, narg, arg), npartner(nullptr), partner(nullptr), hist(nullptr), lastf(nullptr),
-    maxpartner(INITIAL_PARTNERS), nhist(RubbleContact::NHIST), saved_step(-1), nmax(0),
-    list(nullptr), lhist(nullptr), ltouch(nullptr), loffset(nullptr), list_built(-1), lhist_max(0),
-    loffset_max(0)
+    maxpartner(INITIAL_PARTNERS), nhist(RubbleContact::NHIST), saved_step(-1),
+    nhist_file(RubbleContact::NHIST), nmax(0), list(nullptr), lhist(nullptr), ltouch(nullptr),
+    loffset(nullptr), list_built(-1), lhist_max(0), loffset_max(0)
 {
   if (narg != 3) error->all(FLERR, "Illegal fix {} command: takes no arguments", style);
   restart_global = 1;
@@ -378,7 +378,25 @@ void FixRubbleHistory::unpack_restart(int nlocal, int nth)
   int m = 0;
   for (int k = 0; k < nth; ++k) m += static_cast<int>(extra[nlocal][m]);
   m++;
-  unpack_exchange(nlocal, &extra[nlocal][m]);
+  if (nhist_file == nhist) {
+    unpack_exchange(nlocal, &extra[nlocal][m]);
+    return;
+  }
+  // a file with fewer slots per contact (written before the contact normal was stored): its
+  // slots are the first ones of today's layout, the others start at zero
+  const double *buf = &extra[nlocal][m];
+  int b = 0;
+  const int n = static_cast<int>(buf[b++]);
+  if (n > maxpartner) grow_partners(n + 4);
+  npartner[nlocal] = n;
+  tagint *p = partner + (bigint) nlocal * maxpartner;
+  double *h = hist + (bigint) nlocal * maxpartner * nhist;
+  for (int k = 0; k < n; ++k) {
+    p[k] = (tagint) ubuf(buf[b++]).i;
+    for (int s = 0; s < nhist; ++s) h[k * nhist + s] = s < nhist_file ? buf[b++] : 0.0;
+  }
+  double *sv = lastf + (bigint) nlocal * NSAVE;
+  for (int k = 0; k < NSAVE; ++k) sv[k] = buf[b++];
 }
 
 /* ---------------------------------------------------------------------- */
@@ -405,10 +423,11 @@ int FixRubbleHistory::maxsize_restart()
 void FixRubbleHistory::write_restart(FILE *fp)
 {
   if (comm->me == 0) {
-    double list[2] = {2.0, (double) saved_step};
-    int size = 2 * sizeof(double);
+    // {entries, step of the saved forces, slots per contact}
+    double list[3] = {3.0, (double) saved_step, (double) nhist};
+    int size = 3 * sizeof(double);
     fwrite(&size, sizeof(int), 1, fp);
-    fwrite(list, sizeof(double), 2, fp);
+    fwrite(list, sizeof(double), 3, fp);
   }
 }
 
@@ -418,6 +437,13 @@ void FixRubbleHistory::restart(char *buf)
 {
   auto *list = reinterpret_cast<double *>(buf);
   saved_step = static_cast<bigint>(list[1]);
+  // files written before the record held the slots per contact have the 7 slots of that time
+  nhist_file = list[0] >= 3.0 ? static_cast<int>(list[2]) : RubbleContact::NHIST_NO_NORMAL;
+  if (nhist_file < 1 || nhist_file > nhist)
+    error->all(FLERR,
+               "Fix {}: the restart file holds {} values per contact; this build reads at "
+               "most {}",
+               style, nhist_file, nhist);
 }
 
 /* ---------------------------------------------------------------------- */

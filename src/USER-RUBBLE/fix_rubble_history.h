@@ -101,6 +101,7 @@ class FixRubbleHistory : public Fix {
   int maxpartner;     // capacity per atom (grows on demand)
   int nhist;
   bigint saved_step;    // timestep of the saved forces, -1 if none
+  int nhist_file;       // values per contact in the restart file being read
 
  private:
   static constexpr int NSAVE = 9;

@@ -489,13 +489,14 @@ void PairRubble::compute_scalar(bool record, bool advance, bool apply, RunChecks
       c.wb = {omega[b][0], omega[b][1], omega[b][2]};
       Springs sp = {{h[H_SLIDE], h[H_SLIDE + 1], h[H_SLIDE + 2]},
                     {h[H_ROLL], h[H_ROLL + 1], h[H_ROLL + 2]},
-                    h[H_TWIST]};
+                    h[H_TWIST],
+                    {h[H_NORMAL], h[H_NORMAL + 1], h[H_NORMAL + 2]}};
       Geometry g;
       Result r;
       evaluate_contact(p, c, dt, advance, sp, g, r);
       if (advance) {
-        const double hs[NHIST] = {sp.slide.x, sp.slide.y, sp.slide.z, sp.roll.x,
-                                  sp.roll.y,  sp.roll.z,  sp.twist};
+        const double hs[NHIST] = {sp.slide.x, sp.slide.y, sp.slide.z,  sp.roll.x,   sp.roll.y,
+                                  sp.roll.z,  sp.twist,   sp.normal.x, sp.normal.y, sp.normal.z};
         for (int s = 0; s < NHIST; ++s) h[s] = hs[s];
       }
 

@@ -143,7 +143,8 @@ RUBBLE_INLINE double evaluate_lane(double (*__restrict col)[BATCH], int k, doubl
   Springs h = {
       {col[C_HIST + H_SLIDE][k], col[C_HIST + H_SLIDE + 1][k], col[C_HIST + H_SLIDE + 2][k]},
       {col[C_HIST + H_ROLL][k], col[C_HIST + H_ROLL + 1][k], col[C_HIST + H_ROLL + 2][k]},
-      col[C_HIST + H_TWIST][k]};
+      col[C_HIST + H_TWIST][k],
+      {col[C_HIST + H_NORMAL][k], col[C_HIST + H_NORMAL + 1][k], col[C_HIST + H_NORMAL + 2][k]}};
 
   Geometry g;
   Lanes::LaneResult r;
@@ -159,6 +160,9 @@ RUBBLE_INLINE double evaluate_lane(double (*__restrict col)[BATCH], int k, doubl
     col[C_HIST + H_ROLL + 2][k] = h.roll.z;
     col[C_HIST + H_TWIST][k] = h.twist;
   }
+  col[C_HIST + H_NORMAL][k] = h.normal.x;
+  col[C_HIST + H_NORMAL + 1][k] = h.normal.y;
+  col[C_HIST + H_NORMAL + 2][k] = h.normal.z;
 
   // back to the orientation (i, j)
   const Vec3 fi = sg * r.f;
@@ -376,9 +380,9 @@ void PairRubble::batch_loop(bool advance, bool apply, double &maxratio, double &
       for (int k = nb; k < nbpad; ++k) col[c][k] = col[c][nb - 1];
     check += (this->*kernel)(batch, nbpad, dt);
 
-    // ---- the few contacts the fast kernel flagged (a spring turned by more than ~3 mrad in
-    // the step, an extreme spring length) are evaluated again by the exact kernel, from the
-    // springs as stored (the working copy is written only in the scatter below)
+    // ---- the few contacts the fast kernel flagged (a contact turned by more than ~3 mrad in
+    // the step, a history without a stored normal) are evaluated again by the exact kernel, from
+    // the springs as stored (the working copy is written only in the scatter below)
     double nrare = 0.0;
     for (int k = 0; k < nb; ++k) nrare += col[C_RARE][k];
     if (nrare > 0.0 && exact_kernel) {

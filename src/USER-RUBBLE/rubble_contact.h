@@ -68,11 +68,15 @@ inline double dot3(const double *a, const double *b)
 // Per-contact history, stored once per contact as seen from atom a (smaller id); both atoms of
 // a contact keep the same copy, so nothing transforms when the roles of i and j swap.
 enum HistorySlot {
-  H_SLIDE = 0,    // sliding spring delta_S, 3 components, in the contact plane (eq. 4)
-  H_ROLL = 3,     // rolling spring delta_R (angle vector), in the contact plane (eq. 5)
-  H_TWIST = 6,    // twisting spring delta_T, the signed angle about n (eq. 6)
-  NHIST = 7
+  H_SLIDE = 0,     // sliding spring delta_S, 3 components, in the contact plane (eq. 4)
+  H_ROLL = 3,      // rolling spring delta_R (angle vector), in the contact plane (eq. 5)
+  H_TWIST = 6,     // twisting spring delta_T, the signed angle about n (eq. 6)
+  H_NORMAL = 7,    // the unit normal n at the last step that advanced the springs (eq. 9);
+                   // zero before the first one
+  NHIST = 10
 };
+// Contact histories written to restart files before H_NORMAL existed hold the first 7 slots.
+constexpr int NHIST_NO_NORMAL = 7;
 enum CapFlag { CAP_SLIDE = 1, CAP_ROLL = 2, CAP_TWIST = 4 };
 
 // ---------------------------------------------------------------------- coefficients
@@ -208,18 +212,34 @@ inline double normal_force(double kn, double cn, double delta, double un)
   return -kn * delta + cn * un;
 }
 
-// Carry a stored spring (delta_S or delta_R) along with the contact between steps: project it
-// on the current contact plane, turn it about n by the angle phi = ((w_a + w_b).n/2) dt (first
-// order), and restore its length. A rigid rotation of the pair thus loads no spring. A spring
-// (almost) parallel to n has no tangential direction left and is dropped; a zero spring stays
-// zero.
+// Carry a stored spring (delta_S or delta_R) along with the contact from one step to the next.
+// The spring lies in the plane of the previous normal n0. It is turned by the smallest rotation
+// that takes n0 onto the current normal n (about k = n0 x n, by the angle whose cosine is
+// c = n0.n; Rodrigues' formula s' = c s + k x s + (k.s)/(1 + c) k), and then about n by the
+// pair's mean spin phi = ((w_a + w_b).n/2) dt. Both are rotations, so the spring keeps its length
+// and stays in the contact plane; for a rigid rotation of the pair the composition equals the
+// pair's own rotation up to O(dt^3) per step, so a loaded spring keeps its direction in the
+// pair's frame to second order in dt. (A projection onto the new plane with a first-order turn,
+// the earlier form, errs by O(dt^2) per step: the direction drifts by O(dt) per turn of the pair.)
+// Without a usable n0 (a history from a restart file written before the normal was stored, or
+// a normal that turned by more than 120 degrees in one step) the spring is projected on the
+// contact plane, turned, and restored to its length; a spring (almost) along n then has no
+// tangential direction left and is dropped. A zero spring stays zero.
 // docs/model.md eq. (9); Zhang et al. 2018, Sect. 2
-inline Vec3 transport_spring(const Vec3 &s, const Vec3 &n, double phi)
+inline Vec3 transport_spring(const Vec3 &s, const Vec3 &n0, const Vec3 &n, double phi)
 {
   const double s2 = dot(s, s);
   if (!(s2 > 0.0)) return s;
-  Vec3 p = s - dot(s, n) * n;
-  p = p + phi * cross(n, p);
+  const double c = dot(n0, n);
+  const bool rotate = dot(n0, n0) > 0.0 && c > -0.5;
+  Vec3 p = s;
+  if (rotate) {
+    const Vec3 k = cross(n0, n);
+    p = c * s + cross(k, s) + (dot(k, s) / (1.0 + c)) * k;
+  }
+  p = p - dot(p, n) * n;    // round-off only, after a rotation
+  p = std::cos(phi) * p + std::sin(phi) * cross(n, p);
+  if (rotate) return p;
   const double p2 = dot(p, p);
   // relative tolerance: forces in SI scenes span 1e-3..1e8 N, so no absolute threshold fits
   if (p2 <= 1.0e-24 * s2) return {0.0, 0.0, 0.0};
@@ -331,6 +351,7 @@ struct Springs {
   Vec3 slide;      // delta_S
   Vec3 roll;       // delta_R
   double twist;    // delta_T
+  Vec3 normal;     // n at the last step that advanced them (zero before the first)
 };
 
 struct Result {
@@ -372,7 +393,7 @@ inline void evaluate_contact(const Params &p, const ContactState &c, double dt, 
   const Springs old = h;    // the energy of a step that does not advance is that of these
   const double dta = advance ? dt : 0.0;
   const double phi = 0.5 * (dot(c.wa, n) + dot(c.wb, n)) * dta;
-  if (advance) h.slide = transport_spring(h.slide, n, phi);
+  if (advance) h.slide = transport_spring(h.slide, h.normal, n, phi);
   r.slide = sliding_force(p.ks, cs, p.mu_s * fabs_n, us, dta, h.slide, r.ft, p.reset != 0.0);
   r.f = fnn * n + r.ft;
 
@@ -392,7 +413,7 @@ inline void evaluate_contact(const Params &p, const ContactState &c, double dt, 
     const double wn = dot(c.wb - c.wa, n);
     const Vec3 wr = rolling_velocity(g, c.wa, c.wb, us, p.lever);
 
-    if (advance) h.roll = transport_spring(h.roll, n, phi);
+    if (advance) h.roll = transport_spring(h.roll, h.normal, n, phi);
     r.roll = rolling_moment(k.kr, k.cr, p.mu_r * br * fabs_n, wr, dta, h.roll, r.mr);
     const double mtn =
         twisting_moment(k.kt, k.ct, p.mu_t * br * p.mu_s * fabs_n, wn, dta, h.twist, r.twist);
@@ -411,6 +432,7 @@ inline void evaluate_contact(const Params &p, const ContactState &c, double dt, 
     r.fn_total -= fc;
     r.energy -= fc * g.delta;
   }
+  if (advance) h.normal = n;
 }
 
 }    // namespace RubbleContact

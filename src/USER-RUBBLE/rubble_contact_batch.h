@@ -13,9 +13,10 @@
    tests/cpp/test_contact_batch.cpp checks every lane against those plain laws. Two forms
    differ in how, not what:
    - contact_geometry shares one division between 1/d, R and m*;
-   - transport_spring<false> restores the spring length by a second-order series instead of a
-     square root and a division, and flags (`large`, `unsafe`) the contacts where that series or
-     the shared reciprocal would not be exact; the caller evaluates those again with EXACT.
+   - contact_turn<false> evaluates 1/(1 + c), cos(phi) and sin(phi) of the spring transport by
+     series instead of a division and trigonometric calls, and flags (`large`) the contacts
+     whose turn in the step those series do not cover, or whose history has no stored normal;
+     the caller evaluates those again with EXACT.
 ------------------------------------------------------------------------- */
 
 #ifndef RUBBLE_CONTACT_BATCH_H
@@ -90,53 +91,59 @@ RUBBLE_INLINE Geometry contact_geometry(const State &c)
   return g;
 }
 
-// eq. (9). |p|^2 = (s2 - sn^2)(1 + phi^2): the factor restoring the length is known in closed
-// form. For the small turns of one time step its series to second order is exact to O(x^2) with
-// x = sn^2/s2 + phi^2 (< 1e-5 here, so the relative error per step stays below ~1e-15); larger
-// turns take the exact square root. The common case costs no division: `inv_s2` is 1/s2 (from a
-// reciprocal the caller shares between springs) and `large` is set to 1 for a turn the series
-// does not cover. EXACT = false returns the series for every turn; EXACT = true divides and
-// takes the exact factor where the series does not hold. The flags are doubles (0 or 1) rather
-// than bools: the vectoriser then keeps every lane-wise condition in one mask width.
-template <bool EXACT>
-RUBBLE_INLINE Vec3 transport_spring(const Vec3 &s, const Vec3 &n, double phi, double inv_s2,
-                                    double &large)
+// The turn of a contact over one step, shared by its two springs (eq. 9): the smallest rotation
+// taking the stored normal n0 onto n (k = n0 x n, c = n0.n, f = 1/(1 + c)) and the turn about
+// n by phi (cp = cos phi, sp = sin phi). `project` is 1 where there is no usable n0 (a new
+// contact, a history from an older restart file, a turn beyond 120 degrees): the rotation is
+// then the identity and the spring is only projected (and, by the exact form, restored to its
+// length). For EXACT = false f, cp and sp are series, exact to ~1e-16 while e = 1 - c and phi^2
+// are below 1e-5 (turns of up to ~3 mrad in the step); `large` is 1 beyond.
+struct Turn {
+  Vec3 k;
+  double c, f, cp, sp, project, large;
+};
+
+template <bool EXACT> RUBBLE_INLINE Turn contact_turn(const Vec3 &n0, const Vec3 &n, double phi)
 {
+  Turn t;
+  const double c = dot(n0, n);
+  const bool rotate = dot(n0, n0) > 0.0 && c > -0.5;
+  t.k = select(rotate, cross(n0, n), Vec3{0.0, 0.0, 0.0});
+  t.c = rotate ? c : 1.0;
+  t.project = rotate ? 0.0 : 1.0;
+  const double e = 1.0 - t.c;
+  const double p2 = phi * phi;
+  t.large = (e < 1.0e-5 && p2 < 1.0e-5) ? 0.0 : 1.0;
+  if (EXACT) {
+    t.f = 1.0 / (1.0 + t.c);
+    t.cp = std::cos(phi);
+    t.sp = std::sin(phi);
+  } else {
+    t.f = 0.5 * (1.0 + 0.5 * e + 0.25 * e * e);
+    t.cp = 1.0 - 0.5 * p2 + p2 * p2 / 24.0;
+    t.sp = phi * (1.0 - p2 / 6.0 + p2 * p2 / 120.0);
+  }
+  return t;
+}
+
+// eq. (9) for one spring with the turn of its contact. `large` is set to 1 for a live spring
+// that EXACT = false cannot carry exactly (a large turn, or no stored normal).
+template <bool EXACT>
+RUBBLE_INLINE Vec3 transport_spring(const Vec3 &s, const Vec3 &n, const Turn &t, double &large)
+{
+  Vec3 p = t.c * s + cross(t.k, s) + (t.f * dot(t.k, s)) * t.k;
+  p = p - dot(p, n) * n;
+  p = t.cp * p + t.sp * cross(n, p);
   const double s2 = dot(s, s);
-  const double sn = dot(s, n);
-  Vec3 p = s - sn * n;
-  p = p + phi * cross(n, p);
   const bool live = s2 > 0.0;    // a zero spring stays zero
-  const double c = EXACT ? sn * sn / (live ? s2 : 1.0) : sn * sn * inv_s2;
-  const double x = c + phi * phi;
-  const bool beyond = live && !(x < 1.0e-5);
-  large = beyond ? 1.0 : 0.0;
-  const double series = 1.0 + 0.5 * c - 0.5 * phi * phi + 0.375 * c * c - 0.25 * c * phi * phi +
-                        0.375 * phi * phi * phi * phi;
-  double f = series;
+  large = (live && (t.large + t.project) > 0.0) ? 1.0 : 0.0;
   if (EXACT) {
     const double p2 = dot(p, p);
     const bool vanish = p2 <= 1.0e-24 * s2;
-    const double exact = std::sqrt((live ? s2 : 1.0) / (vanish ? 1.0 : p2));
-    f = beyond ? (vanish ? 0.0 : exact) : series;
+    const double restore = vanish ? 0.0 : std::sqrt((live ? s2 : 1.0) / (vanish ? 1.0 : p2));
+    p = (t.project > 0.0 ? restore : 1.0) * p;
   }
-  return live ? f * p : s;
-}
-
-// Reciprocals of two squared spring lengths from one division (a zero length counts as 1, its
-// spring stays zero). `unsafe` is set to 1 when a length lies outside [1e-75, 1e75], where the
-// product could leave the range of doubles; the caller then divides separately (EXACT above).
-RUBBLE_INLINE void spring_reciprocals(double a2, double b2, double &inv_a2, double &inv_b2,
-                                      double &unsafe)
-{
-  const double a = a2 > 0.0 ? a2 : 1.0;
-  const double b = b2 > 0.0 ? b2 : 1.0;
-  const double lo = a < b ? a : b, hi = a < b ? b : a;
-  const bool safe = lo > 1.0e-150 && hi < 1.0e150;
-  unsafe = safe ? 0.0 : 1.0;
-  const double t = 1.0 / (safe ? a * b : 1.0);
-  inv_a2 = t * b;
-  inv_b2 = t * a;
+  return live ? p : s;
 }
 
 // eq. (4), lane-wise
@@ -213,19 +220,9 @@ RUBBLE_INLINE void evaluate_contact(const Coeffs &p, const State &c, double dt, 
   const double phi = 0.5 * (dot(c.wa, n) + dot(c.wb, n)) * dta;
 
   const Springs old = h;
-  double inv_s2 = 0.0, inv_r2 = 0.0, unsafe = 0.0;
-  if (ADVANCE && !EXACT) {
-    const double s2 = dot(h.slide, h.slide);
-    if (ROLLING) {
-      Lanes::spring_reciprocals(s2, dot(h.roll, h.roll), inv_s2, inv_r2, unsafe);
-    } else {
-      const double a = s2 > 0.0 ? s2 : 1.0;
-      unsafe = (a > 1.0e-300 && a < 1.0e300) ? 0.0 : 1.0;
-      inv_s2 = 1.0 / a;
-    }
-  }
+  const Lanes::Turn turn = Lanes::contact_turn<EXACT>(h.normal, n, phi);
   double large_s = 0.0, large_r = 0.0;
-  if (ADVANCE) h.slide = Lanes::transport_spring<EXACT>(h.slide, n, phi, inv_s2, large_s);
+  if (ADVANCE) h.slide = Lanes::transport_spring<EXACT>(h.slide, n, turn, large_s);
   r.slide = Lanes::sliding_force(p, cs, p.mu_s * fabs_n, us, dta, h.slide, r.ft);
 
   r.f = fnn * n + r.ft;
@@ -253,7 +250,7 @@ RUBBLE_INLINE void evaluate_contact(const Coeffs &p, const State &c, double dt, 
     const Vec3 wr = wrel - wn * n + lf * cross(n, us);
     const double dtr = dta * p.roll;
 
-    if (ADVANCE) h.roll = Lanes::transport_spring<EXACT>(h.roll, n, phi, inv_r2, large_r);
+    if (ADVANCE) h.roll = Lanes::transport_spring<EXACT>(h.roll, n, turn, large_r);
     const double kr = p.kn * br2;
     r.roll = Lanes::rolling_moment(kr, cn * br2, p.mu_r * br * fabs_n, wr, dtr, h.roll, r.mr);
 
@@ -272,7 +269,7 @@ RUBBLE_INLINE void evaluate_contact(const Coeffs &p, const State &c, double dt, 
     }
     r.area = cohesion_area(p.beta, g.R);
   }
-  r.rare = EXACT ? 0.0 : large_s + large_r + unsafe;
+  r.rare = EXACT ? 0.0 : large_s + large_r;
   r.fn_total = r.fn;
   if (COHESIVE) {
     const double fc = p.coh * r.area;    // towards b: +n on a
@@ -280,6 +277,7 @@ RUBBLE_INLINE void evaluate_contact(const Coeffs &p, const State &c, double dt, 
     r.fn_total -= fc;
     if (ENERGY) r.energy -= fc * g.delta;
   }
+  if (ADVANCE) h.normal = n;
 }
 
 }    // namespace Lanes

@@ -5,10 +5,11 @@
    The lanes run in a `#pragma omp simd` loop compiled with the flags of the pair's batched
    kernel, for each kernel the pair can select (rolling off / rolling / rolling and cohesion,
    times step / detailed / setup) in its fast form, with the lanes it flags evaluated again in
-   its exact form, as pair_rubble_batch.cpp does. The contacts include the rare paths: springs
-   turned by more than the series covers, extreme spring lengths, springs along n, new contacts
-   (zero springs), active sliding, rolling and twisting caps, cohesion on and off, and type
-   pairs with beta = 0 inside a rolling kernel.
+   its exact form, as pair_rubble_batch.cpp does. The contacts include the rare paths: contacts
+   whose normal or spin turned by more than the series covers, histories without a stored
+   normal (older restart files; among them springs along n), extreme spring lengths, new
+   contacts (zero springs), active sliding, rolling and twisting caps, cohesion on and off, and
+   type pairs with beta = 0 inside a rolling kernel.
 ------------------------------------------------------------------------- */
 
 #include "check.h"
@@ -49,11 +50,9 @@ struct Case {
   ContactState c;
   Springs h;
   double force_scale, moment_scale;
-  double phi;              // the turn of the springs in one step
-  bool always_special;     // every fast kernel must flag it: a sliding spring along n, or one
-                           // so short that its squared length leaves [1e-300, 1e300]
-  bool rolling_special;    // the rolling kernels must flag it: a spring outside [1e-75, 1e75]
-                           // or a rolling spring out of plane
+  double phi;     // the turn of the springs about n in one step
+  double tilt;    // 1 - n0.n: the turn of the normal since the last step
+  bool legacy;    // no stored normal (a history from an older restart file)
 };
 
 // kind 0: no type pair has rolling resistance; 1: rolling, no cohesion; 2: rolling and cohesion
@@ -96,8 +95,16 @@ std::vector<Case> make_cases(int kind)
     }
     t.phi = 0.5 * (dot(c.wa, n) + dot(c.wb, n)) * DT;
 
-    // springs around their caps (below and beyond), mostly in the plane with a small normal
-    // part left from the last step
+    // the normal of the last step: turned by up to ~2 mrad (a tenth by 5-30 mrad, beyond the
+    // series of the fast form)
+    const double tilt = uniform(0, 1) < 0.1 ? uniform(5e-3, 3e-2) : uniform(0.0, 2e-3);
+    const Vec3 n0 = unit(n + tilt * unit(cross(n, random_vec(1.0))));
+    t.h.normal = n0;
+    t.tilt = 1.0 - dot(n0, n);
+    t.legacy = false;
+
+    // springs around their caps (below and beyond), in the plane of n0 with a small normal
+    // part (round-off of earlier steps)
     const double fn = p.kn * delta;
     const double R = c.ra * c.rb / (c.ra + c.rb);
     const double br = p.beta * R;
@@ -106,7 +113,7 @@ std::vector<Case> make_cases(int kind)
     t.moment_scale = t.force_scale * std::max(c.ra, c.rb);
     auto in_plane = [&](double len) {
       const Vec3 v = random_vec(1.0);
-      return len * (unit(v - dot(v, n) * n) + uniform(-1e-4, 1e-4) * n);
+      return len * (unit(v - dot(v, n0) * n0) + uniform(-1e-12, 1e-12) * n0);
     };
     t.h.slide = in_plane(uniform(0.0, 2.0) * p.mu_s * fn / p.ks);
     const double kr = p.kn * br * br;
@@ -114,21 +121,18 @@ std::vector<Case> make_cases(int kind)
     const double kt = 2.0 * p.ks * br * br;
     t.h.twist = kt > 0 ? uniform(-2.0, 2.0) * p.mu_t * p.mu_s * br * fn / kt : 0.0;
     if (p.beta == 0.0) t.h.roll = {0, 0, 0}, t.h.twist = 0.0;
-    t.always_special = t.rolling_special = false;
     const double u = uniform(0, 1);
-    if (u < 0.05) {    // a new contact: no springs yet
-      t.h = {{0, 0, 0}, {0, 0, 0}, 0.0};
-    } else if (u < 0.08) {    // extreme spring lengths (the shared reciprocal is unsafe)
-      const bool tiny = uniform(0, 1) < 0.5;
-      t.h.slide = (tiny ? 1e-152 : 1e76) * in_plane(1.0);
-      t.always_special = tiny;
-      t.rolling_special = !tiny;
-    } else if (u < 0.10) {    // a spring (almost) along n: nothing tangential is left
-      t.h.slide = (p.mu_s * fn / p.ks + 1e-9) * (n + 1e-14 * unit(random_vec(1.0)));
-      t.always_special = true;
-    } else if (u < 0.13 && p.beta > 0.0) {    // a rolling spring that has turned out of plane
-      t.h.roll = norm(t.h.roll) * unit(t.h.roll + uniform(0.01, 1.0) * n);
-      t.rolling_special = norm(t.h.roll) > 0.0;
+    if (u < 0.05) {    // a new contact: no springs, no normal yet
+      t.h = {{0, 0, 0}, {0, 0, 0}, 0.0, {0, 0, 0}};
+      t.tilt = 0.0;
+    } else if (u < 0.08) {    // extreme spring lengths
+      t.h.slide = (uniform(0, 1) < 0.5 ? 1e-152 : 1e76) * in_plane(1.0);
+    } else if (u < 0.12) {    // a history from an older restart file: springs, no normal
+      t.h.normal = {0, 0, 0};
+      t.tilt = 0.0;
+      t.legacy = true;
+      if (uniform(0, 1) < 0.3)    // a sliding spring (almost) along n: nothing tangential left
+        t.h.slide = (p.mu_s * fn / p.ks + 1e-9) * (n + 1e-14 * unit(random_vec(1.0)));
     }
   }
   return cases;
@@ -210,11 +214,11 @@ void check_kernel(int kind, const char *name)
     nrare += rare;
     CHECK(exact.r[k].rare == 0.0);
     if (ADVANCE) {
-      // the fast form must flag every contact it cannot evaluate exactly
-      if (t.phi * t.phi > 1.1e-5 && (norm(t.h.slide) > 0.0 || norm(t.h.roll) > 0.0)) CHECK(rare);
-      const bool special = t.always_special || (ROLLING && t.rolling_special);
-      if (special) CHECK(rare);
-      if (t.phi * t.phi < 0.9e-5 && !special) CHECK(!rare);
+      // the fast form must flag every contact it cannot evaluate exactly, and only those
+      const bool live = norm(t.h.slide) > 0.0 || (ROLLING && norm(t.h.roll) > 0.0);
+      const double big = std::max(t.phi * t.phi, t.tilt);
+      if (live && (big > 1.1e-5 || t.legacy)) CHECK(rare);
+      if (!live || (big < 0.9e-5 && !t.legacy)) CHECK(!rare);
     } else {
       CHECK(!rare);
     }
@@ -253,6 +257,8 @@ void check_kernel(int kind, const char *name)
       near(L.h[k].twist, h.twist,
            std::fabs(t.h.twist) + (kt > 0 ? t.p.mu_t * t.p.mu_s * br * F / kt : 0.0),
            "twisting spring", k);
+      near_vec(L.h[k].normal, h.normal, 1.0, "stored normal", k);
+      if (ADVANCE) near_vec(h.normal, g.n, 1.0, "normal of this step", k);
     }
     nslide += r.slide;
     nroll += r.roll;

@@ -294,27 +294,64 @@ void test_twisting()
   CHECK_NEAR(m, -mmax + kt * 0.1 * dt, 1e-15);
 }
 
-// eq. (9): transport keeps the length, lands in the contact plane, turns by atan(phi) about n,
-// drops a spring along n and keeps a zero spring zero
+// Rotation of v about the unit axis u by the angle a (Rodrigues), for the checks below
+Vec3 rotate(const Vec3 &v, const Vec3 &u, double a)
+{
+  return std::cos(a) * v + std::sin(a) * cross(u, v) + ((1.0 - std::cos(a)) * dot(u, v)) * u;
+}
+
+// eq. (9): the spring is carried by the minimal rotation n0 -> n and a turn by phi about n:
+// its length is kept, it lands in the contact plane, a pure tilt of the contact carries it
+// exactly, a pure twist turns it by phi exactly, and over a full rigid turn about an axis
+// oblique to n it comes back to itself with an error falling as dt^2; a history without a
+// stored normal is projected and restored to its length; a zero spring stays zero
 void test_transport()
 {
   for (int t = 0; t < 500; ++t) {
-    const Vec3 n = unit(random_vec(1.0));
-    const Vec3 s = random_vec(std::pow(10.0, uniform(-8, 3)));
+    const Vec3 n0 = unit(random_vec(1.0));
+    const Vec3 axis = unit(random_vec(1.0));
+    const double ang = uniform(0.0, 0.3);
+    const Vec3 n = rotate(n0, axis, ang);
+    const Vec3 s0 = random_vec(std::pow(10.0, uniform(-8, 3)));
+    const Vec3 s = s0 - dot(s0, n0) * n0;    // in the plane of n0
     const double phi = uniform(-0.05, 0.05);
-    const Vec3 p = transport_spring(s, n, phi);
-    CHECK_NEAR(norm(p), norm(s), 1e-15 * norm(s));
+    const Vec3 p = transport_spring(s, n0, n, phi);
+    CHECK_NEAR(norm(p), norm(s), 1e-14 * norm(s));
     CHECK_NEAR(dot(p, n), 0.0, 1e-14 * norm(s));
-    // a spring already in the plane is turned about n by atan(phi)
-    const Vec3 q = tangential_part(s, n);
-    const Vec3 r = transport_spring(q, n, phi);
-    CHECK_NEAR(dot(unit(r), unit(q)), std::cos(std::atan(phi)), 1e-14);
-    CHECK_NEAR(dot(cross(unit(q), unit(r)), n), std::sin(std::atan(phi)), 1e-14);
+    // pure tilt (axis in the plane of n0, no spin about n): exactly the rigid rotation
+    const Vec3 ta = unit(axis - dot(axis, n0) * n0);
+    const Vec3 nt = rotate(n0, ta, ang);
+    CHECK_NEAR(norm(transport_spring(s, n0, nt, 0.0) - rotate(s, ta, ang)), 0.0, 1e-14 * norm(s));
+    // pure twist: turned about n by phi itself
+    CHECK_NEAR(norm(transport_spring(s, n0, n0, phi) - rotate(s, n0, phi)), 0.0, 1e-14 * norm(s));
+    // no stored normal: projected on the plane of n, turned by phi, length restored
+    const Vec3 q = s0 - dot(s0, n) * n;
+    const Vec3 legacy = transport_spring(s0, {0, 0, 0}, n, phi);
+    CHECK_NEAR(norm(legacy - (norm(s0) / norm(q)) * rotate(q, n, phi)), 0.0, 1e-13 * norm(s0));
   }
+  // a rigid turn of the pair about an axis oblique to n, in N steps: the spring returns to
+  // itself, with an error O(1/N^2) (a first-order transport leaves O(1/N))
+  const Vec3 w = unit({0.3, -0.5, 0.8});
+  const Vec3 start = unit({1.0, 0.2, -0.1});
+  const Vec3 s_start = unit(cross(start, {0.0, 0.0, 1.0}));
+  double err[2];
+  for (int pass = 0; pass < 2; ++pass) {
+    const int N = pass == 0 ? 400 : 800;
+    const double dt = 2.0 * M_PI / N;    // |w| = 1
+    Vec3 n_old = start, s = s_start;
+    for (int k = 1; k <= N; ++k) {
+      const Vec3 n_new = rotate(start, w, k * dt);
+      s = transport_spring(s, n_old, n_new, dot(w, n_new) * dt);
+      n_old = n_new;
+    }
+    err[pass] = norm(s - s_start);
+  }
+  CHECK(err[1] < 1e-4);
+  CHECK(err[0] / err[1] > 3.5 && err[0] / err[1] < 4.5);
   const Vec3 n = {0, 0, 1};
-  const Vec3 along = transport_spring({0, 0, 2.0}, n, 0.01);
+  const Vec3 along = transport_spring({0, 0, 2.0}, {0, 0, 0}, n, 0.01);
   CHECK(norm(along) == 0.0);
-  const Vec3 zero = transport_spring({0, 0, 0}, n, 0.01);
+  const Vec3 zero = transport_spring({0, 0, 0}, {1, 0, 0}, n, 0.01);
   CHECK(norm(zero) == 0.0);
 }
 
@@ -343,7 +380,7 @@ void test_cohesion()
     c.dv = random_vec(0.1);
     c.wa = random_vec(10.0);
     c.wb = random_vec(10.0);
-    Springs h0 = {random_vec(1e-4), random_vec(1e-3), uniform(-1e-3, 1e-3)};
+    Springs h0 = {random_vec(1e-4), random_vec(1e-3), uniform(-1e-3, 1e-3), unit(c.dx)};
     Geometry g;
     Result dry, wet;
     Springs h1 = h0, h2 = h0;
@@ -391,7 +428,7 @@ void test_whole_contact()
     c.dv = random_vec(1.0);
     c.wa = random_vec(100.0);
     c.wb = random_vec(100.0);
-    Springs h = {random_vec(1e-2), random_vec(1e-1), uniform(-0.1, 0.1)};
+    Springs h = {random_vec(1e-2), random_vec(1e-1), uniform(-0.1, 0.1), unit(c.dx)};
     Geometry g;
     Result r;
     evaluate_contact(p, c, 1e-5, true, h, g, r);
@@ -427,7 +464,7 @@ void test_whole_contact()
     const Vec3 w = random_vec(50.0);
     c.wa = c.wb = w;
     c.dv = cross(w, c.dx);
-    Springs h = {{0, 0, 0}, {0, 0, 0}, 0.0};
+    Springs h = {{0, 0, 0}, {0, 0, 0}, 0.0, {0, 0, 0}};
     Geometry g;
     Result r;
     evaluate_contact(p, c, 1e-5, true, h, g, r);
@@ -447,7 +484,7 @@ void test_whole_contact()
   c.dv = {0, 0.1, 0};
   c.wa = {1, 2, 3};
   c.wb = {-3, 1, 0};
-  Springs h = {{0, 0, 0}, {0, 0, 0}, 0.0};
+  Springs h = {{0, 0, 0}, {0, 0, 0}, 0.0, {0, 0, 0}};
   Geometry g;
   Result r;
   evaluate_contact(p, c, 1e-5, true, h, g, r);
@@ -456,7 +493,7 @@ void test_whole_contact()
   // setup (advance = false) changes no spring and reports the stored energy
   p.beta = 0.5;
   p.derive();
-  Springs s0 = {{0, 1e-6, 0}, {0, 0, 1e-4}, 1e-4}, s1 = s0;
+  Springs s0 = {{0, 1e-6, 0}, {0, 0, 1e-4}, 1e-4, {1, 0, 0}}, s1 = s0;
   evaluate_contact(p, c, 1e-5, false, s1, g, r);
   CHECK(norm(s1.slide - s0.slide) == 0.0 && norm(s1.roll - s0.roll) == 0.0);
   CHECK(s1.twist == s0.twist);
@@ -464,8 +501,8 @@ void test_whole_contact()
   const double e = 0.5 * p.kn * g.delta * g.delta + 0.5 * p.ks * 1e-12 + 0.5 * p.kn * br2 * 1e-8 +
                    0.5 * 2.0 * p.ks * br2 * 1e-8;
   CHECK_NEAR(r.energy, e, 1e-14 * e);
-  const double stored[NHIST] = {s0.slide.x, s0.slide.y, s0.slide.z, s0.roll.x,
-                                s0.roll.y,  s0.roll.z,  s0.twist};
+  const double stored[NHIST] = {s0.slide.x, s0.slide.y, s0.slide.z, s0.roll.x, s0.roll.y,
+                                s0.roll.z,  s0.twist,   0.0,        0.0,       0.0};
   CHECK_NEAR(spring_energy(p, c.ra, c.rb, stored) + 0.5 * p.kn * g.delta * g.delta, e, 1e-14 * e);
 }
 

@@ -52,7 +52,8 @@ test-fast: $(PLUGIN)
 	$(PY) -m pytest -q -m "not slow" tests
 
 BENCH_FLAGS ?= --quick
-BENCHES := pair_rubble gravity_tree gravity_refresh error_vs_runtime stability spinup_rate triaxial_rate
+BENCHES := pair_rubble gravity_tree gravity_refresh spinup_cost error_vs_runtime stability spinup_rate \
+           triaxial_rate
 
 bench: $(PLUGIN)
 	@set -e; for b in $(BENCHES); do echo "== bench/$$b.py $(BENCH_FLAGS)"; \

@@ -68,10 +68,13 @@ class BodyPreset:
 
 
 PRESETS: Dict[str, BodyPreset] = {
-    # the paper's body: ~18,000 particles of 10-30 m, ~1 km across, a3/a1 ~ 0.9
-    "paper": BodyPreset("paper", r_min=10.0),
-    # lower resolution (~5,400 particles)
-    "low": BodyPreset("low", r_min=15.0),
+    # the paper's body: ~18,000 particles of 10-30 m, ~1 km across, a3/a1 ~ 0.9. The count, the
+    # radii and the packing fix the volume: the carved body holds N = eta_B V / <4/3 pi r^3>, and
+    # with the packing this collapse gives (eta_B ~ 0.60, spheres wholly inside) a = 500 m kept
+    # 15,152 particles (seed 1), so a = 500 (18,000 / 15,152)^(1/3) = 530 m (1.06 km across).
+    "paper": BodyPreset("paper", r_min=10.0, a=530.0),
+    # lower resolution of the same body (~5,000 particles)
+    "low": BodyPreset("low", r_min=15.0, a=530.0),
     # the demo body (~800 particles), same size and shape
     "demo": BodyPreset("demo", r_min=26.0),
     # tests: a few hundred particles

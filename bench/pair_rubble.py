@@ -220,8 +220,8 @@ def main(argv=None):
     print(f"\nrubble speed-up 2 ranks over 1 (loop time): {r1['loop'] / r2['loop']:.2f}x")
     print(f"rubble lean kernel / full kernel (pair time): {ref['rubble-lean']['pair'] / r1['pair']:.2f}")
     # each contact is stored by both of its atoms: partner id (tagint, 4 bytes with
-    # LAMMPS_SMALLBIG) plus 7 doubles (sliding 3, rolling 3, twisting 1)
-    print("history per contact: 2 copies x (4 + 7 x 8) bytes = 120 bytes "
+    # LAMMPS_SMALLBIG) plus 10 doubles (sliding 3, rolling 3, twisting 1, normal 3)
+    print("history per contact: 2 copies x (4 + 10 x 8) bytes = 168 bytes "
           "(plus per-atom capacity slack, grown by 1.5x when an atom needs more)")
     print("(pair ns/atom-step for 2 ranks is rank-seconds: pair time x ranks)")
     if a.instructions:

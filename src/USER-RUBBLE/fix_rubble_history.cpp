@@ -345,6 +345,16 @@ int FixRubbleHistory::pack_exchange(int i, double *buf)
 
 int FixRubbleHistory::unpack_exchange(int nlocal, double *buf)
 {
+  return unpack_entries(nlocal, buf, nhist);
+}
+
+/* ----------------------------------------------------------------------
+   the contacts of one atom from a buffer with `stride` values per contact: those of this
+   layout's first slots (a restart file with fewer slots leaves the others at zero)
+------------------------------------------------------------------------- */
+
+int FixRubbleHistory::unpack_entries(int nlocal, const double *buf, int stride)
+{
   int m = 0;
   const int n = static_cast<int>(buf[m++]);
   if (n > maxpartner) grow_partners(n + 4);
@@ -353,7 +363,7 @@ int FixRubbleHistory::unpack_exchange(int nlocal, double *buf)
   double *h = hist + (bigint) nlocal * maxpartner * nhist;
   for (int k = 0; k < n; ++k) {
     p[k] = (tagint) ubuf(buf[m++]).i;
-    for (int s = 0; s < nhist; ++s) h[k * nhist + s] = buf[m++];
+    for (int s = 0; s < nhist; ++s) h[k * nhist + s] = s < stride ? buf[m++] : 0.0;
   }
   double *sv = lastf + (bigint) nlocal * NSAVE;
   for (int k = 0; k < NSAVE; ++k) sv[k] = buf[m++];
@@ -378,25 +388,9 @@ void FixRubbleHistory::unpack_restart(int nlocal, int nth)
   int m = 0;
   for (int k = 0; k < nth; ++k) m += static_cast<int>(extra[nlocal][m]);
   m++;
-  if (nhist_file == nhist) {
-    unpack_exchange(nlocal, &extra[nlocal][m]);
-    return;
-  }
-  // a file with fewer slots per contact (written before the contact normal was stored): its
-  // slots are the first ones of today's layout, the others start at zero
-  const double *buf = &extra[nlocal][m];
-  int b = 0;
-  const int n = static_cast<int>(buf[b++]);
-  if (n > maxpartner) grow_partners(n + 4);
-  npartner[nlocal] = n;
-  tagint *p = partner + (bigint) nlocal * maxpartner;
-  double *h = hist + (bigint) nlocal * maxpartner * nhist;
-  for (int k = 0; k < n; ++k) {
-    p[k] = (tagint) ubuf(buf[b++]).i;
-    for (int s = 0; s < nhist; ++s) h[k * nhist + s] = s < nhist_file ? buf[b++] : 0.0;
-  }
-  double *sv = lastf + (bigint) nlocal * NSAVE;
-  for (int k = 0; k < NSAVE; ++k) sv[k] = buf[b++];
+  // nhist_file: the slots per contact of the file (fewer in files written before the contact
+  // normal was stored), known from the global record, which is read first
+  unpack_entries(nlocal, &extra[nlocal][m], nhist_file);
 }
 
 /* ---------------------------------------------------------------------- */

@@ -115,6 +115,7 @@ class FixRubbleHistory : public Fix {
   int lhist_max, loffset_max;
   void working_from_store();
   void grow_partners(int newmax);
+  int unpack_entries(int nlocal, const double *buf, int stride);
   void update_maxexchange();
 };
 

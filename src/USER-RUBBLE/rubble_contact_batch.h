@@ -105,15 +105,19 @@ struct Turn {
 
 template <bool EXACT> RUBBLE_INLINE Turn contact_turn(const Vec3 &n0, const Vec3 &n, double phi)
 {
+  // conditions as doubles (0 or 1) combined by arithmetic, not by && (see transport_spring of
+  // the earlier form): a short-circuit would leave a branch in the loop and stop vectorisation
   Turn t;
   const double c = dot(n0, n);
-  const bool rotate = dot(n0, n0) > 0.0 && c > -0.5;
+  const double have = dot(n0, n0) > 0.0 ? 1.0 : 0.0;
+  const double ahead = c > -0.5 ? 1.0 : 0.0;
+  const bool rotate = have * ahead > 0.0;
   t.k = select(rotate, cross(n0, n), Vec3{0.0, 0.0, 0.0});
   t.c = rotate ? c : 1.0;
   t.project = rotate ? 0.0 : 1.0;
   const double e = 1.0 - t.c;
   const double p2 = phi * phi;
-  t.large = (e < 1.0e-5 && p2 < 1.0e-5) ? 0.0 : 1.0;
+  t.large = (e < 1.0e-5 ? 0.0 : 1.0) + (p2 < 1.0e-5 ? 0.0 : 1.0);
   if (EXACT) {
     t.f = 1.0 / (1.0 + t.c);
     t.cp = std::cos(phi);
@@ -136,7 +140,7 @@ RUBBLE_INLINE Vec3 transport_spring(const Vec3 &s, const Vec3 &n, const Turn &t,
   p = t.cp * p + t.sp * cross(n, p);
   const double s2 = dot(s, s);
   const bool live = s2 > 0.0;    // a zero spring stays zero
-  large = (live && (t.large + t.project) > 0.0) ? 1.0 : 0.0;
+  large = live ? ((t.large + t.project) > 0.0 ? 1.0 : 0.0) : 0.0;
   if (EXACT) {
     const double p2 = dot(p, p);
     const bool vanish = p2 <= 1.0e-24 * s2;

@@ -34,7 +34,7 @@ variable tau equal v_tau_rule
 variable dt equal v_tau/${dt_frac}
 """
 NAMES = ("rho_B", "eta_B", "r_min", "a_body", "kn", "dt_frac", "G", "kn_rule", "kn_use", "m_min",
-         "tau", "dt", "rules_version", "eps_N", "tau_rule")
+         "tau", "dt", "rules_version", "eps_N", "tau_rule", "kn_factor")
 
 
 def deck_values(lmp, lines: str, v: dict):
@@ -64,7 +64,7 @@ def test_the_rules_as_floats_and_as_lammps_expressions_are_the_same_operations(r
     kn = physics.contact_stiffness(rho_B, body["a_body"], body["r_min"])
     tau = physics.collision_time(kn, body["r_min"], rho_B, physics.EPS_N, body["eta_B"])
     lines = dict(re.findall(r"variable (\w+) equal (.*)", physics.lammps_rules()))
-    env = dict(v_rho_B=rho_B, v_a_body=body["a_body"], v_r_min=body["r_min"],
+    env = dict(v_rho_B=rho_B, v_a_body=body["a_body"], v_r_min=body["r_min"], v_kn_factor=1.0,
                v_eta_B=body["eta_B"], v_eps_N=physics.EPS_N, v_kn_use=kn,
                v_m_min=physics.sphere_mass(body["r_min"], rho_B, body["eta_B"]),
                sqrt=math.sqrt, ln=math.log)
@@ -93,8 +93,12 @@ def test_deck_k_N_tau_dt_are_those_of_before_the_move(lmp0, rho_B, r_min, eta_B,
     and the three bulk densities of the grids."""
     v = dict(rho_B=rho_B, eta_B=eta_B, r_min=r_min, a_body=500, kn=kn, dt_frac=30)
     old = deck_values(lmp0, OLD_DECK, v)
-    new = deck_values(lmp0, physics.lammps_rules() + NEW_DECK, v)
+    new = deck_values(lmp0, physics.lammps_rules() + NEW_DECK, dict(v, kn_factor=1.0))
     assert new == old
+    # the body's measured factor multiplies the rule's k_N (a k_N given by hand stays)
+    scaled = deck_values(lmp0, physics.lammps_rules() + NEW_DECK, dict(v, kn_factor=2.681))
+    assert scaled[0] == pytest.approx((2.681 if kn == 0 else 1.0) * old[0], rel=1e-14)
+    assert scaled[2] == pytest.approx(old[2] / math.sqrt(2.681 if kn == 0 else 1.0), rel=1e-14)
 
 
 def fake_body(tmp_path, body, old=False):

@@ -31,11 +31,12 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .io import read_data, write_data
-from .physics import G, collision_time, contact_stiffness, lammps_rules
+from .physics import KN_OVERLAP, G, collision_time, contact_stiffness, lammps_rules
 
 __all__ = ["BodyPreset", "PRESETS", "powerlaw_radii", "SphereGrid", "random_cloud", "write_data",
            "read_data", "contact_pairs", "principal_rotation", "carve_ellipsoid", "body_report",
-           "contact_stiffness", "collision_time", "prepare", "lattice_ball", "write_params",
+           "contact_stiffness", "collision_time", "prepare", "measure_stiffness", "lattice_ball",
+           "write_params",
            "params_current", "G"]
 
 
@@ -364,6 +365,65 @@ def prepare(preset: str | BodyPreset = "demo", outdir: os.PathLike | str = "bodi
     if not keep_files:
         for f in ("cloud.data",):
             (out / f).unlink(missing_ok=True)
+    return measure_stiffness(out, nprocs=nprocs, log=log, keep_files=keep_files)
+
+
+# the settling hold of measure_stiffness: the grids' middle material and density, at 4 h
+SETTLE_MATERIAL = dict(mu_S=0.5, beta=0.5, c=0, rho_B=2400, T_start=14400)
+SETTLE_STEPS = 4000
+
+
+def measure_stiffness(bdir: os.PathLike | str, nprocs: int = 1, log=print,
+                      steps: int = SETTLE_STEPS, keep_files: bool = False) -> dict:
+    """Measure the largest contact overlap of the settled body and set its k_N factor.
+
+    The body is held at T = 4 h in the frame of fix spinup (``inputs/spinup/in.spinup``, mu_S =
+    beta = 0.5, c = 0, rho_B = 2,400 kg/m^3) for ``steps`` steps at the k_N of the rule's scale
+    (:func:`rubble.physics.contact_stiffness`), its contacts dumped every 500 steps. The largest
+    overlap over the frames of the second half, delta_max / r_min, sets ``kn_factor = delta_max /
+    (0.01 r_min)``: the springs are linear and the settled forces do not depend on k_N, so
+    ``kn_factor`` times the scale puts the largest overlap of the settled body at 1% of r_min
+    (docs/model.md eq. (10)). The forces scale as rho_B^2 like the rule, so the factor holds for
+    every bulk density. ``report.json`` and ``params.in`` get ``kn_factor``, ``settled_overlap``
+    (delta_max / r_min at the scale) and ``settle_steps``.
+    """
+    from .io import iter_dump
+    from .runtime import deck_path, run_deck
+
+    bdir = Path(bdir)
+    rep = json.loads((bdir / "report.json").read_text())
+    rep.pop("kn_factor", None)
+    write_params(bdir / "params.in", rep)    # the scale alone (kn_factor 1)
+    rho_b = float(SETTLE_MATERIAL["rho_B"])
+    kn = contact_stiffness(rho_b, rep["semi_axis_a"], rep["r_min"])
+    dt = collision_time(kn, rep["r_min"], rho_b, eta=rep["eta_B"]) / 30.0
+    work = bdir / "settle"
+    work.mkdir(exist_ok=True)
+    log(f"[prepare {rep['preset']}] settling {steps} steps at 4 h to measure the largest "
+        f"overlap (k_N scale {kn:.4g} N/m)")
+    run_deck(deck_path("spinup", "in.spinup"),
+             dict(SETTLE_MATERIAL, body=str((bdir / "body.data").resolve()),
+                  params=str((bdir / "params.in").resolve()), settle=1e12, kn=kn,
+                  t_max=(steps + 0.5) * dt, t_after=0, chunk=1000, thermo_every=500,
+                  dump_every=500, restart_every=10 ** 9),
+             nprocs=nprocs, cwd=work, log="log.lammps")
+    late = []
+    for fr in iter_dump(work / "contacts.dump", sort=False):
+        if fr.timestep >= steps // 2 and len(fr):
+            late.append(float(np.max(fr["overlap"])))
+    if not late:
+        raise RuntimeError(f"{work}: no contacts dumped in the second half of the settling hold")
+    delta = max(late) / rep["r_min"]
+    rep.update(kn_factor=delta / KN_OVERLAP, settled_overlap=delta, settle_steps=steps)
+    write_params(bdir / "params.in", rep)
+    with open(bdir / "report.json", "w") as fh:
+        json.dump(rep, fh, indent=2)
+    log(f"[prepare {rep['preset']}] settled body: largest overlap {100 * delta:.2f}% of r_min "
+        f"at the k_N scale; kn_factor {rep['kn_factor']:.3f} (largest overlap 1% of r_min)")
+    if not keep_files:
+        import shutil
+
+        shutil.rmtree(work, ignore_errors=True)
     return rep
 
 
@@ -381,6 +441,8 @@ def write_params(path: os.PathLike | str, rep: dict) -> None:
         fh.write(f"variable r_max index {rep['r_max']:.9g}\n")
         fh.write(f"variable a_body index {rep['semi_axis_a']:.9g}\n")
         fh.write(f"variable n_body index {rep['n']}\n")
+        # measured by measure_stiffness (1: the scale of the k_N rule alone, not yet measured)
+        fh.write(f"variable kn_factor index {rep.get('kn_factor', 1.0)!r}\n")
         fh.write(lammps_rules())
 
 

@@ -37,10 +37,12 @@ KN_OVERLAP = 0.01
 """Target overlap of the k_N rule, as a fraction of r_min."""
 
 KN_SAFETY = 2.0
-"""Safety factor of the k_N rule (force chains, the centrifugal-free start)."""
+"""Safety factor of the scale of the k_N rule (force chains); each prepared body corrects the
+scale by its measured factor ``kn_factor`` (:func:`rubble.bodies.measure_stiffness`)."""
 
-RULES_VERSION = 2
-"""Version of the rule lines in a body's params.in (1: none, before they existed)."""
+RULES_VERSION = 3
+"""Version of the rule lines in a body's params.in (1: none, before they existed; 2: k_N from
+the scale alone, without the body's measured factor)."""
 
 
 class Var:
@@ -111,9 +113,13 @@ def contact_stiffness(rho_b: Number, a: Number, r_min: Number, overlap: Number =
     """k_N for overlaps below ``overlap`` r_min in a self-gravitating body (docs/model.md
     eq. (10)).
 
-    F_max ~ rho_B g a (2 r_min)^2 with g = (4/3) pi G rho_B a at the surface (an upper bound on
-    the central pressure times a contact area); ``safety`` covers force chains and the
-    centrifugal-free start.
+    F_max ~ rho_B g a (2 r_min)^2 with g = (4/3) pi G rho_B a at the surface (twice the
+    central pressure times a contact area); ``safety`` covers force chains. This is the scale
+    of the rule, not a bound: the largest overlap of a settled body at this k_N is measured when
+    the body is prepared (0.6% of r_min on the 164-particle tiny body, 2.7% on the
+    18,253-particle paper body: the largest force of a network grows with its size), and the
+    body's params.in multiplies the scale by that ratio (``kn_factor``), so that the largest
+    overlap of the settled body is ``overlap`` r_min.
     """
     g = 4.0 / 3.0 * math.pi * G * rho_b * a
     # safety F_max / (overlap r_min), multiplied out left to right
@@ -147,12 +153,12 @@ def lammps_rules() -> str:
 
     Inputs (defined by the deck or the body's params.in): ``rho_B`` (bulk density), ``eta_B``
     (packing efficiency; rho_p = rho_B / eta_B), ``a_body`` and ``r_min`` (body semi-axis and
-    smallest radius), ``eps_N`` (restitution) and ``kn_use`` (the k_N in use: the rule or the
+    smallest radius), ``kn_factor`` (the body's measured correction of the k_N scale), ``eps_N`` (restitution) and ``kn_use`` (the k_N in use: the rule or the
     user's). Outputs: ``kn_rule`` (N/m), ``m_min`` (kg, the lightest particle) and ``tau_rule``
     (s).
     """
     rho_b, eta_b, a, r_min = Var("v_rho_B"), Var("v_eta_B"), Var("v_a_body"), Var("v_r_min")
-    kn = contact_stiffness(rho_b, a, r_min)
+    kn = Var("v_kn_factor") * contact_stiffness(rho_b, a, r_min)
     m_min = sphere_mass(r_min, rho_b, eta_b)
     tau = collision_time_of_mass(Var("v_kn_use"), Var("v_m_min"), Var("v_eps_N"))
     return (f"# rules of rubble.physics (version {RULES_VERSION}): the k_N rule and the collision"

@@ -41,8 +41,10 @@ def ensure_body(preset: str, bodies_dir: Path, nprocs: int = 1, seed: int = 1,
     """Prepare the body of ``preset`` unless ``bodies_dir/<preset>`` already holds one."""
     rep = None if force else bodies.load_report(bodies_dir, preset)
     if rep is not None and rep.get("seed", seed) == seed:
+        if "kn_factor" not in rep:    # prepared before the settled overlap was measured
+            rep = bodies.measure_stiffness(bodies_dir / preset, nprocs=nprocs, log=log)
         log(f"[spinup] using the cached body {bodies_dir / preset} ({rep['n']} particles, "
-            f"eta_B {rep['eta_B']:.3f}, CN {rep['cn']:.2f})")
+            f"eta_B {rep['eta_B']:.3f}, CN {rep['cn']:.2f}, kn_factor {rep['kn_factor']:.3f})")
         return rep
     return bodies.prepare(preset, bodies_dir, seed=seed, nprocs=nprocs, log=log)
 

@@ -418,9 +418,9 @@ def test_the_measured_k_N_puts_the_settled_largest_overlap_at_one_percent(tiny_p
     assert f"variable kn_factor index {rep['kn_factor']!r}" in (bdir / "params.in").read_text()
     hold = rundir.parent / "hold_rule"
     hold.mkdir()
-    steps = bodies.SETTLE_STEPS
     kn = rep["kn_factor"] * physics.contact_stiffness(1800.0, rep["semi_axis_a"], rep["r_min"])
     dt = physics.collision_time(kn, rep["r_min"], 1800.0, eta=rep["eta_B"]) / 30.0
+    steps = int(math.ceil(bodies.SETTLE_TIME / dt))
     run_deck(spinup.deck_path(),
              dict(bodies.SETTLE_MATERIAL, rho_B=1800, body=str(bdir / "body.data"),
                   params=str(bdir / "params.in"), settle=1e12, t_max=(steps + 0.5) * dt,

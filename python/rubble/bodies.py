@@ -368,20 +368,23 @@ def prepare(preset: str | BodyPreset = "demo", outdir: os.PathLike | str = "bodi
     return measure_stiffness(out, nprocs=nprocs, log=log, keep_files=keep_files)
 
 
-# the settling hold of measure_stiffness: the grids' middle material and density, at 4 h
+# the settling hold of measure_stiffness: the grids' middle material and density, at 4 h, for
+# 1.6 dynamical times 1/sqrt(G rho_B) (~2,500 s): the carved body rings at about that period,
+# and the first ~1,000 s of the hold still carry that transient (on the paper body the largest
+# overlap of 650 s of hold was 8% above the settled one)
 SETTLE_MATERIAL = dict(mu_S=0.5, beta=0.5, c=0, rho_B=2400, T_start=14400)
-SETTLE_STEPS = 4000
+SETTLE_TIME = 4000.0
 
 
 def measure_stiffness(bdir: os.PathLike | str, nprocs: int = 1, log=print,
-                      steps: int = SETTLE_STEPS, keep_files: bool = False) -> dict:
+                      duration: float = SETTLE_TIME, keep_files: bool = False) -> dict:
     """Measure the largest contact overlap of the settled body and set its k_N factor.
 
     The body is held at T = 4 h in the frame of fix spinup (``inputs/spinup/in.spinup``, mu_S =
-    beta = 0.5, c = 0, rho_B = 2,400 kg/m^3) for ``steps`` steps at the k_N of the rule's scale
-    (:func:`rubble.physics.contact_stiffness`), its contacts dumped every 500 steps. The largest
-    overlap over the frames of the second half, delta_max / r_min, sets ``kn_factor = delta_max /
-    (0.01 r_min)``: the springs are linear and the settled forces do not depend on k_N, so
+    beta = 0.5, c = 0, rho_B = 2,400 kg/m^3) for ``duration`` seconds at the k_N of the rule's
+    scale (:func:`rubble.physics.contact_stiffness`), its contacts dumped every 500 steps. The
+    largest overlap over the frames of the second half, delta_max / r_min, sets ``kn_factor =
+    delta_max / (0.01 r_min)``: the springs are linear and the settled forces do not depend on k_N, so
     ``kn_factor`` times the scale puts the largest overlap of the settled body at 1% of r_min
     (docs/model.md eq. (10)). The forces scale as rho_B^2 like the rule, so the factor holds for
     every bulk density. ``report.json`` and ``params.in`` get ``kn_factor``, ``settled_overlap``
@@ -397,10 +400,11 @@ def measure_stiffness(bdir: os.PathLike | str, nprocs: int = 1, log=print,
     rho_b = float(SETTLE_MATERIAL["rho_B"])
     kn = contact_stiffness(rho_b, rep["semi_axis_a"], rep["r_min"])
     dt = collision_time(kn, rep["r_min"], rho_b, eta=rep["eta_B"]) / 30.0
+    steps = int(math.ceil(duration / dt))
     work = bdir / "settle"
     work.mkdir(exist_ok=True)
-    log(f"[prepare {rep['preset']}] settling {steps} steps at 4 h to measure the largest "
-        f"overlap (k_N scale {kn:.4g} N/m)")
+    log(f"[prepare {rep['preset']}] settling {duration:g} s ({steps} steps) at 4 h to measure "
+        f"the largest overlap (k_N scale {kn:.4g} N/m)")
     run_deck(deck_path("spinup", "in.spinup"),
              dict(SETTLE_MATERIAL, body=str((bdir / "body.data").resolve()),
                   params=str((bdir / "params.in").resolve()), settle=1e12, kn=kn,

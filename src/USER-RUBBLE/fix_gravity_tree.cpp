@@ -597,6 +597,40 @@ void FixGravityTree::store_field()
    atom is unknown or the group changed size, and the caller then recomputes
 ------------------------------------------------------------------------- */
 
+/* ----------------------------------------------------------------------
+   the stored index (position in stag) of every atom of `mine` into sidx, -1 where the atom was
+   not stored; returns how many are missing. The indices of the last call are checked against
+   the tags first, in one sequential pass: atoms change places only when they are sorted or
+   migrate, so the binary searches run only then (they cost as much as the rest of a reuse step
+   on an 18,000-particle body).
+------------------------------------------------------------------------- */
+
+int FixGravityTree::stored_indices()
+{
+  const tagint *tag = atom->tag;
+  const int n = static_cast<int>(mine.size());
+  const int ns = static_cast<int>(stag.size());
+  bool same = static_cast<int>(sidx.size()) == n;
+  for (int k = 0; same && k < n; ++k) {
+    const int si = sidx[k];
+    same = si >= 0 && si < ns && stag[si] == (double) tag[mine[k]];
+  }
+  if (same) return 0;
+  sidx.assign(n, -1);
+  int missing = 0;
+  for (int k = 0; k < n; ++k) {
+    const double t = (double) tag[mine[k]];
+    const auto it = std::lower_bound(stag.begin(), stag.end(), t);
+    if (it == stag.end() || *it != t)
+      ++missing;
+    else
+      sidx[k] = static_cast<int>(it - stag.begin());
+  }
+  return missing;
+}
+
+/* ---------------------------------------------------------------------- */
+
 bool FixGravityTree::reuse_field()
 {
   find_mine();
@@ -604,19 +638,13 @@ bool FixGravityTree::reuse_field()
   const double *rmass = atom->rmass;
   const double *tmass = atom->mass;
   const int *type = atom->type;
-  const tagint *tag = atom->tag;
   double corr = 0.0;
-  int missing = 0;
+  const int missing = stored_indices();
   const int n = static_cast<int>(mine.size());
   for (int k = 0; k < n; ++k) {
     const int i = mine[k];
-    const double t = (double) tag[i];
-    const auto it = std::lower_bound(stag.begin(), stag.end(), t);
-    if (it == stag.end() || *it != t) {
-      ++missing;
-      continue;
-    }
-    const size_t s = it - stag.begin();
+    if (sidx[k] < 0) continue;
+    const size_t s = sidx[k];
     for (int d = 0; d < 3; ++d) acc[3 * k + d] = facc[3 * s + d];
     phi[k] = fphi[s];
     const double m = rmass ? rmass[i] : tmass[type[i]];
@@ -680,20 +708,10 @@ bool FixGravityTree::reuse_tolerant()
   const double *rmass = atom->rmass;
   const double *tmass = atom->mass;
   const int *type = atom->type;
-  const tagint *tag = atom->tag;
   const int n = static_cast<int>(mine.size());
 
   // stored index of every local group atom
-  std::vector<int> sidx(n, -1);
-  int missing = 0;
-  for (int k = 0; k < n; ++k) {
-    const double t = (double) tag[mine[k]];
-    const auto it = std::lower_bound(stag.begin(), stag.end(), t);
-    if (it == stag.end() || *it != t)
-      ++missing;
-    else
-      sidx[k] = static_cast<int>(it - stag.begin());
-  }
+  const int missing = stored_indices();
 
   int in2[2] = {missing, n}, out2[2];
   MPI_Allreduce(in2, out2, 2, MPI_INT, MPI_SUM, world);

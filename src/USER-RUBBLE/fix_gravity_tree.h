@@ -57,6 +57,7 @@ class FixGravityTree : public Fix {
   // ---- gathered group, ordered by atom ID (identical on every rank) ----
   int ntotal;                         // particles in the group
   std::vector<double> stag;           // atom IDs, ascending ("sorted order")
+  std::vector<int> sidx;              // stored index of each atom of `mine` (stored_indices)
   std::vector<int> gsrc;              // sorted order -> position in the all-gathered buffer
   std::vector<double> gx, gm;         // positions (3 per particle) and masses, sorted order
   std::vector<int> mine;              // local indices of my group atoms (gather order)
@@ -101,6 +102,7 @@ class FixGravityTree : public Fix {
   void store_field();
   bool reuse_field();
   bool reuse_tolerant();
+  int stored_indices();
   void set_reference();
   void check_field();
   void balance(const double *x, const double *m, double *a, const char *tg);

@@ -173,3 +173,17 @@ def test_cached_body_with_old_params_is_brought_up_to_date(tmp_path):
     assert bodies.load_report(tmp_path, "fake") == rep
     after = (d / "params.in").read_text()
     assert after.startswith(before) and bodies.params_current(d / "params.in")
+
+
+def test_morton_order_is_a_permutation_that_keeps_neighbours_close():
+    """Bodies are written in Z-curve order (rubble.bodies.morton_order): a permutation of the
+    atoms in which consecutive atoms are close in space (here 1/15 of the random order's
+    median step on 20,000 points), and points in one grid cell stay in their order."""
+    rng = np.random.default_rng(3)
+    x = rng.random((20000, 3)) * [1000.0, 900.0, 800.0]
+    o = bodies.morton_order(x)
+    assert sorted(o.tolist()) == list(range(len(x)))
+    step = np.median(np.linalg.norm(np.diff(x[o], axis=0), axis=1))
+    assert step < np.median(np.linalg.norm(np.diff(x, axis=0), axis=1)) / 15
+    same = np.zeros((5, 3)) + 1.0
+    assert bodies.morton_order(np.vstack([same, [[2000.0, 0, 0]]])).tolist()[:5] == [0, 1, 2, 3, 4]

@@ -35,7 +35,8 @@ from .physics import KN_OVERLAP, G, collision_time, contact_stiffness, lammps_ru
 
 __all__ = ["BodyPreset", "PRESETS", "powerlaw_radii", "SphereGrid", "random_cloud", "write_data",
            "read_data", "contact_pairs", "principal_rotation", "carve_ellipsoid", "body_report",
-           "contact_stiffness", "collision_time", "prepare", "measure_stiffness", "lattice_ball",
+           "contact_stiffness", "collision_time", "prepare", "measure_stiffness", "morton_order",
+           "lattice_ball",
            "write_params",
            "params_current", "G"]
 
@@ -350,6 +351,12 @@ def prepare(preset: str | BodyPreset = "demo", outdir: os.PathLike | str = "bodi
     xb, rb, mb = xc[keep], rc[keep], mc[keep]
     Rot, cb = principal_rotation(xb, mb, rb)
     xb = (xb - cb) @ Rot.T
+    # atom ids in space-filling-curve order: neighbours in space are neighbours in memory, so
+    # the contact loop reads its partners from cache (the random order of the cloud made the
+    # pair 1.35x slower on the paper body; LAMMPS sorts atoms only when it rebuilds neighbour
+    # lists, which a settled body rarely does)
+    o = morton_order(xb)
+    xb, rb, mb = xb[o], rb[o], mb[o]
     rep = body_report(xb, rb, mb)
     rep.update(preset=p.name, seed=seed, n_cloud=n_cloud, semi_axis_a=p.a,
                c_over_a=p.c_over_a, kn_collapse=kn, dt_collapse=dt)
@@ -429,6 +436,20 @@ def measure_stiffness(bdir: os.PathLike | str, nprocs: int = 1, log=print,
 
         shutil.rmtree(work, ignore_errors=True)
     return rep
+
+
+def morton_order(x: np.ndarray, bits: int = 10) -> np.ndarray:
+    """Indices that put points ``x`` (n x 3) in Morton (Z-curve) order on a 2^bits grid over
+    their bounding cube (stable: ties keep their order)."""
+    lo = x.min(axis=0)
+    span = float((x.max(axis=0) - lo).max()) or 1.0
+    top = (1 << bits) - 1
+    q = np.minimum(((x - lo) / span * top).astype(np.int64), top)
+    code = np.zeros(len(x), dtype=np.int64)
+    for b in range(bits):
+        for d in range(3):
+            code |= ((q[:, d] >> b) & 1) << (3 * b + d)
+    return np.argsort(code, kind="stable")
 
 
 def write_params(path: os.PathLike | str, rep: dict) -> None:

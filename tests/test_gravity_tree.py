@@ -171,7 +171,7 @@ def demo_body(tmp_path_factory):
     from rubble import bodies
 
     out = tmp_path_factory.mktemp("bodies")
-    bodies.prepare("demo", out, seed=1, log=lambda *a, **k: None)
+    bodies.prepare("demo", out, seed=1, log=lambda *a, **k: None, measure=False)
     return out / "demo" / "body.data"
 
 

@@ -285,7 +285,7 @@ def lattice_ball(radius: float, r: float, overlap: float = 0.0, c_over_a: float 
 
 def prepare(preset: str | BodyPreset = "demo", outdir: os.PathLike | str = "bodies",
             seed: int = 1, nprocs: int = 1, packing: float = 0.25, log=print,
-            keep_files: bool = False) -> dict:
+            keep_files: bool = False, measure: bool = True) -> dict:
     """Run both stages for a preset and write ``body.data``, ``params.in``, ``report.json``.
 
     Parameters
@@ -300,6 +300,9 @@ def prepare(preset: str | BodyPreset = "demo", outdir: os.PathLike | str = "bodi
         MPI ranks for the collapse.
     packing : float
         Solid fraction of the initial cloud.
+    measure : bool
+        Measure the settled overlap and the k_N factor (:func:`measure_stiffness`); False
+        leaves kn_factor unset (1 in params.in), for uses that need the geometry only.
 
     Returns
     -------
@@ -372,6 +375,8 @@ def prepare(preset: str | BodyPreset = "demo", outdir: os.PathLike | str = "bodi
     if not keep_files:
         for f in ("cloud.data",):
             (out / f).unlink(missing_ok=True)
+    if not measure:
+        return rep
     return measure_stiffness(out, nprocs=nprocs, log=log, keep_files=keep_files)
 
 

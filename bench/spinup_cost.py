@@ -146,13 +146,15 @@ def main(argv=None) -> int:
         b = breakdown(d / "log.lammps")
         th = S.read_path(d)
         b["evals"] = float(th["grav_evals"][-1] - th["grav_evals"][0])
+        b["gravity"] = float(th["grav_time"][-1] - th["grav_time"][0])
         rows[n] = b
-    print(f"\n| ranks | ms / step | {' | '.join(SECTIONS)} | gravity evaluations / 1000 steps |")
-    print("|---:|---:|" + "---:|" * len(SECTIONS) + "---:|")
+    print(f"\n| ranks | ms / step | {' | '.join(SECTIONS)} | of Modify: gravity (rank 0) "
+          "| gravity evaluations / 1000 steps |")
+    print("|---:|---:|" + "---:|" * len(SECTIONS) + "---:|---:|")
     for n, b in rows.items():
         shares = " | ".join(f"{100 * b[s] / b['loop']:.1f}%" for s in SECTIONS)
         print(f"| {n} | {1e3 * b['loop'] / b['steps']:.2f} | {shares} "
-              f"| {1e3 * b['evals'] / b['steps']:.2f} |")
+              f"| {100 * b['gravity'] / b['loop']:.1f}% | {1e3 * b['evals'] / b['steps']:.2f} |")
 
     # projections
     _, rate, _, hold_time = SPINUP_PRESETS.get(

@@ -30,7 +30,7 @@ using namespace FixConst;
 
 namespace {
 // Number of entries of the global output vector.
-constexpr int NVECTOR = 17;
+constexpr int NVECTOR = 18;
 // Version tag of the restart record (2: with the masses of the stored field, for mode tol).
 constexpr double RESTART_VERSION = 2.0;
 
@@ -113,8 +113,8 @@ FixGravityTree::FixGravityTree(LAMMPS *lmp, int narg, char **arg) :
     check_every(0), soft(-1.0), momentum(true), ntotal(0), field_valid(false), last_refresh(-1),
     ref_size(0.0), tree_valid(false), err_est(0.0), nmovers(0.0), check_rms(0.0), check_max(0.0),
     energy(0.0), energy_corr_local(0.0), energy_corr_step(-1), energy_step(-1), energy_now(0.0),
-    time_last(0.0), time_total(0.0), nevals(0.0), inter_pp(0.0), inter_pc(0.0), inter_cc(0.0),
-    cpu_last(0.0), treedepth_out(0.0), ncells_out(0.0)
+    time_last(0.0), time_total(0.0), time_force(0.0), nevals(0.0), inter_pp(0.0), inter_pc(0.0),
+    inter_cc(0.0), cpu_last(0.0), treedepth_out(0.0), ncells_out(0.0)
 {
   com_all[0] = com_all[1] = com_all[2] = 0.0;
   ref_com[0] = ref_com[1] = ref_com[2] = 0.0;
@@ -351,6 +351,7 @@ void FixGravityTree::find_mine()
 
 void FixGravityTree::post_force(int vflag)
 {
+  const double t_enter = MPI_Wtime();
   v_init(vflag);
 
   bool fresh = true;
@@ -390,6 +391,7 @@ void FixGravityTree::post_force(int vflag)
       v_tally(i, v);
     }
   }
+  time_force += MPI_Wtime() - t_enter;
 }
 
 /* ----------------------------------------------------------------------
@@ -1009,6 +1011,8 @@ double FixGravityTree::compute_vector(int n)
       return check_rms;
     case 16:
       return check_max;
+    case 17:
+      return time_force;
     default:
       return 0.0;
   }

@@ -90,6 +90,7 @@ class FixGravityTree : public Fix {
   bigint energy_step;          // step for which energy_now holds a reduced value
   double energy_now;
   double time_last, time_total;    // wall time of the last evaluation, cumulative
+  double time_force;               // wall time of this rank in post_force (every step), cumulative
   double nevals;
   double inter_pp, inter_pc;    // mean particle-particle / particle-cell interactions
   double inter_cc;              // cell-cell interactions (M2L) per particle

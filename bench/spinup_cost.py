@@ -146,9 +146,12 @@ def main(argv=None) -> int:
         b = breakdown(d / "log.lammps")
         th = S.read_path(d)
         b["evals"] = float(th["grav_evals"][-1] - th["grav_evals"][0])
-        b["gravity"] = float(th["grav_time"][-1] - th["grav_time"][0])
+        # seconds per step in the fix over the thermo span (every run of the segment), against
+        # the loop time per step of the last run
+        span = float(th["Step"][-1] - th["Step"][0])
+        b["gravity"] = float(th["grav_time"][-1] - th["grav_time"][0]) / span * b["steps"]
         rows[n] = b
-    print(f"\n| ranks | ms / step | {' | '.join(SECTIONS)} | of Modify: gravity (rank 0) "
+    print(f"\n| ranks | ms / step | {' | '.join(SECTIONS)} | gravity (in Modify; rank 0) "
           "| gravity evaluations / 1000 steps |")
     print("|---:|---:|" + "---:|" * len(SECTIONS) + "---:|---:|")
     for n, b in rows.items():

@@ -69,11 +69,16 @@ def test_sweep_end_to_end_resumes_after_interruption(tmp_path):
         expect = 32.0 + 10 * (float(r["mu_s"]) - 0.5)
         assert float(r["phi"]) == pytest.approx(expect, abs=1e-6)
         assert float(r["phi_lo"]) <= expect <= float(r["phi_hi"])
+        # both intervals, the normal-quantile one inside the Student-t one
+        assert (float(r["phi_lo"]) <= float(r["phi_lo_normal"]) <= expect
+                <= float(r["phi_hi_normal"]) <= float(r["phi_hi"]))
+        assert float(r["C_lo"]) <= float(r["C_lo_normal"]) <= float(r["C_hi_normal"]) <= float(r["C_hi"])
         assert abs(float(r["C"])) < 1e-6 * 1e5
         assert float(r["E@50kPa"]) == pytest.approx(1.5e7)
     md = (out / "triaxial_table.md").read_text()
     assert md.startswith("| mu_s | beta | c | E@50kPa | nu@50kPa")
     assert "6 of 6 cases finished" in md
+    assert "| phi (deg) | phi t90 | phi z90 | C (Pa) | C t90 | C z90 |" in md
     assert (out / "triaxial_phi.png").stat().st_size > 1000
 
 

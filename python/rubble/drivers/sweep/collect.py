@@ -78,6 +78,10 @@ def collect(outdir: Path, write: bool = True) -> dict:
             lo, hi = fit.phi_ci
             clo, chi = fit.C_ci
             row.update(phi=fit.phi, phi_lo=lo, phi_hi=hi, C=fit.C, C_lo=clo, C_hi=chi)
+            # the normal-quantile interval next to the Student-t one (analysis/strength.py)
+            zlo, zhi = fit.phi_ci_normal
+            czlo, czhi = fit.C_ci_normal
+            row.update(phi_lo_normal=zlo, phi_hi_normal=zhi, C_lo_normal=czlo, C_hi_normal=czhi)
         row["cases"] = len(pts)
         row["wall_s"] = sum(p.get("wall_seconds", 0.0) for p in pts)
         rows.append(row)
@@ -131,21 +135,30 @@ def _write_tables(outdir: Path, agg: dict) -> None:
         w.writeheader()
         for r in rows:
             w.writerow(r)
-    # Markdown: parameters, then per-pressure/density values, then phi and C with 90% CIs
+    # Markdown: parameters, then per-pressure/density values, then phi and C with both 90%
+    # intervals: t90 (Student-t, n - 2 degrees of freedom) and z90 (normal quantile)
     base = [c for c in ("mu_s", "beta", "c") if c in cols]
     inner_cols = [c for c in cols if "@" in c]
-    head = base + inner_cols + (["phi (deg) [90% CI]", "C (Pa) [90% CI]"] if "phi" in cols else [])
+    head = base + inner_cols + (["phi (deg)", "phi t90", "phi z90", "C (Pa)", "C t90", "C z90"]
+                                if "phi" in cols else [])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+
+    def interval(r, lo, hi, spec=".3g"):
+        return f"[{_fmt(r.get(lo), spec)}, {_fmt(r.get(hi), spec)}]"
+
     for r in rows:
         cells = [_fmt(r.get(c)) for c in base + inner_cols]
         if "phi" in cols:
-            cells.append(f"{_fmt(r.get('phi'), '.1f')} [{_fmt(r.get('phi_lo'), '.1f')}, "
-                         f"{_fmt(r.get('phi_hi'), '.1f')}]")
-            cells.append(f"{_fmt(r.get('C'))} [{_fmt(r.get('C_lo'))}, {_fmt(r.get('C_hi'))}]")
+            cells += [_fmt(r.get("phi"), ".1f"), interval(r, "phi_lo", "phi_hi", ".1f"),
+                      interval(r, "phi_lo_normal", "phi_hi_normal", ".1f"), _fmt(r.get("C")),
+                      interval(r, "C_lo", "C_hi"), interval(r, "C_lo_normal", "C_hi_normal")]
         lines.append("| " + " | ".join(cells) + " |")
     unit = "E in Pa; nu dimensionless" if agg["kind"] == "triaxial" else "T_c in hours; @ bulk density in g/cc"
     lines.append("")
-    lines.append(f"{agg['n_results']} of {agg['n_cases']} cases finished; {unit}.")
+    lines.append(f"{agg['n_results']} of {agg['n_cases']} cases finished; {unit}. Intervals at "
+                 "90%: t90 with Student's t (n - 2 degrees of freedom, n failure points per "
+                 "fit), z90 with the normal quantile 1.645 (narrower; it describes the scatter "
+                 "of the fit, see rubble.analysis.strength).")
     (outdir / f"{agg['kind']}_table.md").write_text("\n".join(lines) + "\n")
 
 

@@ -86,9 +86,11 @@ SLOW_TESTS = {
                          "test_run_stops_at_strain_max",
                          "test_elastic_constants_and_phi_in_stated_ranges",
                          "test_phi_rises_with_friction", "test_cohesion_gives_bulk_cohesion",
-                         "test_peak_deviator_and_confinement_are_pinned"},
+                         "test_peak_deviator_and_confinement_are_pinned",
+                         "test_compaction_walls_hold_no_common_velocity"},
     # the tiny body and a path on it
     "test_spinup.py": {"test_hold_reads_the_path_restart_and_continues_step_and_frame",
+                       "test_the_measured_k_N_puts_the_settled_largest_overlap_at_one_percent",
                        "test_bad_restart_file_stops_with_a_clear_error"},
     "test_sweep.py": {"test_real_triaxial_sweep_of_tiny_cases",
                       "test_real_spinup_sweep_case_finds_critical_period"},

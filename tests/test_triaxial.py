@@ -329,7 +329,12 @@ def test_inertial_number():
 # change of the contact law, the servo, the integration or the preparation that moves them by
 # more than 1% fails here (pair_style rubble slip reset, for one, lowers the peak deviator of
 # this set by 17% on the small specimen, docs/calibration.md).
-PINNED = dict(q_peak=571058.0, sigma3_peak=100016.0)
+# Re-pinned when the servo stopped letting opposite walls hold a common velocity (the specimen
+# had drifted with its walls during compaction): the specimen changed (packing 0.5975 -> 0.5960)
+# and with it q_peak, 572.6 -> 486.3 kPa, while the shear stage with either servo on one specimen
+# differs by 0.4%. Fresh specimens of seeds 2-4 give 535/633/524 kPa (old servo) and 670/650/617
+# kPa (new): the tiny specimen's own scatter, +-15%, is larger than the servo's effect.
+PINNED = dict(q_peak=486322.0, sigma3_peak=99998.0)
 
 
 def test_peak_deviator_and_confinement_are_pinned(specimen):
@@ -342,3 +347,17 @@ def test_peak_deviator_and_confinement_are_pinned(specimen):
     for k, want in PINNED.items():
         assert got[k] == pytest.approx(want, rel=0.01), (k, got[k], want)
 
+
+
+def test_compaction_walls_hold_no_common_velocity(tmp_path):
+    """The compaction of the tiny specimen on one rank: before the servo kept the integral
+    speeds of opposite walls symmetric, both z walls and the specimen between them drifted
+    together at ~6 cm/s (a mode that leaves both stresses at sigma), until ten atoms left the box
+    and LAMMPS stopped with "Lost atoms" (on 2 ranks the chaos happened to spare it). Now the
+    compaction settles with every atom, the specimen centred between its walls."""
+    info = T.prepare("tiny", tmp_path, seed=1, nprocs=1)
+    assert info["settled"] and info["n"] == 537
+    w = info["walls"]
+    for d in range(3):
+        centre, half = 0.5 * (w[2 * d] + w[2 * d + 1]), 0.5 * (w[2 * d + 1] - w[2 * d])
+        assert abs(centre) < 0.1 * half

@@ -474,6 +474,17 @@ void FixWallTriaxial::servo()
     if (s < -vmax) s = -vmax;
     vel[w] = outward * s;
   }
+  // The integral parts of two opposite walls may not hold a common velocity: that mode (both
+  // walls moving the same way at the same speed) leaves both stresses at sigma, so nothing would
+  // ever stop it, and the specimen drifts with its walls until atoms leave the box (seen on the
+  // tiny specimen: 6 cm/s along z after compaction). Each pair keeps the mean of its two
+  // outward integral speeds; the proportional parts, which vanish with the stress errors, are
+  // left as they are.
+  for (int d = 0; d < 3; ++d) {
+    if (stage == SHEAR && d == 2) continue;
+    const double mean = 0.5 * (drift[2 * d] + drift[2 * d + 1]);
+    drift[2 * d] = drift[2 * d + 1] = mean;
+  }
 }
 
 /* ----------------------------------------------------------------------

@@ -98,6 +98,8 @@ SLOW_TESTS = {
     "test_readme.py": {"test_cheap_readme_command_runs_as_written"},
     # prepares the demo body
     "test_gravity_tree.py": {"test_fmm_on_a_prepared_body_is_as_exact_as_tree"},
+    # compiles a plugin for another LAMMPS version (~15 s; a build check, kept out of test-fast)
+    "test_foundation.py": {"test_plugin_built_for_other_version_is_refused"},
 }
 
 

@@ -405,30 +405,14 @@ def test_the_measured_k_N_puts_the_settled_largest_overlap_at_one_percent(tiny_p
     both scale as rho_B^2), the settled body's largest overlap must be 1% of r_min."""
     import json
 
-    from rubble import physics
-    from rubble.drivers import spinup
-    from rubble.io import iter_dump
-    from rubble.runtime import run_deck
-
     rundir, _ = tiny_path
     bdir = rundir.parent / "bodies" / "tiny"
     rep = json.loads((bdir / "report.json").read_text())
     assert rep["kn_factor"] == pytest.approx(rep["settled_overlap"] / 0.01, rel=1e-12)
     assert 0.1 < rep["kn_factor"] < 10
     assert f"variable kn_factor index {rep['kn_factor']!r}" in (bdir / "params.in").read_text()
-    hold = rundir.parent / "hold_rule"
-    hold.mkdir()
-    kn = rep["kn_factor"] * physics.contact_stiffness(1800.0, rep["semi_axis_a"], rep["r_min"])
-    dt = physics.collision_time(kn, rep["r_min"], 1800.0, eta=rep["eta_B"]) / 30.0
-    steps = int(math.ceil(bodies.SETTLE_TIME / dt))
-    run_deck(spinup.deck_path(),
-             dict(bodies.SETTLE_MATERIAL, rho_B=1800, body=str(bdir / "body.data"),
-                  params=str(bdir / "params.in"), settle=1e12, t_max=(steps + 0.5) * dt,
-                  t_after=0, chunk=1000, thermo_every=500, dump_every=500,
-                  restart_every=10 ** 9), cwd=hold)
-    late = [float(np.max(f["overlap"])) for f in iter_dump(hold / "contacts.dump", sort=False)
-            if f.timestep >= steps // 2 and len(f)]
-    assert max(late) / rep["r_min"] == pytest.approx(0.01, rel=0.15)
+    delta, _ = bodies.settled_overlap(bdir, 1800.0, workdir=rundir.parent / "hold_rule")
+    assert delta == pytest.approx(0.01, rel=0.15)
 
 
 def test_hold_reads_the_path_restart_and_continues_step_and_frame(tiny_path):

@@ -23,6 +23,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Dict, Optional, Tuple
@@ -35,7 +36,8 @@ from .physics import KN_OVERLAP, G, collision_time, contact_stiffness, lammps_ru
 
 __all__ = ["BodyPreset", "PRESETS", "powerlaw_radii", "SphereGrid", "random_cloud", "write_data",
            "read_data", "contact_pairs", "principal_rotation", "carve_ellipsoid", "body_report",
-           "contact_stiffness", "collision_time", "prepare", "measure_stiffness", "morton_order",
+           "contact_stiffness", "collision_time", "prepare", "measure_stiffness", "settled_overlap",
+           "morton_order",
            "lattice_ball",
            "write_params",
            "params_current", "G"]
@@ -402,45 +404,57 @@ def measure_stiffness(bdir: os.PathLike | str, nprocs: int = 1, log=print,
     every bulk density. ``report.json`` and ``params.in`` get ``kn_factor``, ``settled_overlap``
     (delta_max / r_min at the scale) and ``settle_steps``.
     """
-    from .io import iter_dump
-    from .runtime import deck_path, run_deck
-
     bdir = Path(bdir)
     rep = json.loads((bdir / "report.json").read_text())
     rep.pop("kn_factor", None)
     write_params(bdir / "params.in", rep)    # the scale alone (kn_factor 1)
     rho_b = float(SETTLE_MATERIAL["rho_B"])
     kn = contact_stiffness(rho_b, rep["semi_axis_a"], rep["r_min"])
-    dt = collision_time(kn, rep["r_min"], rho_b, eta=rep["eta_B"]) / 30.0
-    steps = int(math.ceil(duration / dt))
-    work = bdir / "settle"
-    work.mkdir(exist_ok=True)
-    log(f"[prepare {rep['preset']}] settling {duration:g} s ({steps} steps) at 4 h to measure "
-        f"the largest overlap (k_N scale {kn:.4g} N/m)")
-    run_deck(deck_path("spinup", "in.spinup"),
-             dict(SETTLE_MATERIAL, body=str((bdir / "body.data").resolve()),
-                  params=str((bdir / "params.in").resolve()), settle=1e12, kn=kn,
-                  t_max=(steps + 0.5) * dt, t_after=0, chunk=1000, thermo_every=500,
-                  dump_every=500, restart_every=10 ** 9),
-             nprocs=nprocs, cwd=work, log="log.lammps")
-    late = []
-    for fr in iter_dump(work / "contacts.dump", sort=False):
-        if fr.timestep >= steps // 2 and len(fr):
-            late.append(float(np.max(fr["overlap"])))
-    if not late:
-        raise RuntimeError(f"{work}: no contacts dumped in the second half of the settling hold")
-    delta = max(late) / rep["r_min"]
+    log(f"[prepare {rep['preset']}] settling {duration:g} s at 4 h to measure the largest "
+        f"overlap (k_N scale {kn:.4g} N/m)")
+    delta, steps = settled_overlap(bdir, rho_b, kn=kn, duration=duration, nprocs=nprocs,
+                                   keep_files=keep_files)
     rep.update(kn_factor=delta / KN_OVERLAP, settled_overlap=delta, settle_steps=steps)
     write_params(bdir / "params.in", rep)
     with open(bdir / "report.json", "w") as fh:
         json.dump(rep, fh, indent=2)
     log(f"[prepare {rep['preset']}] settled body: largest overlap {100 * delta:.2f}% of r_min "
         f"at the k_N scale; kn_factor {rep['kn_factor']:.3f} (largest overlap 1% of r_min)")
-    if not keep_files:
-        import shutil
-
-        shutil.rmtree(work, ignore_errors=True)
     return rep
+
+
+def settled_overlap(bdir: os.PathLike | str, rho_b: float, kn: Optional[float] = None,
+                    duration: float = SETTLE_TIME, nprocs: int = 1, workdir: Optional[Path] = None,
+                    keep_files: bool = False) -> Tuple[float, int]:
+    """The settling hold of :func:`measure_stiffness`: the body of ``bdir`` held at 4 h (material
+    of SETTLE_MATERIAL, bulk density ``rho_b``) for ``duration`` seconds at ``kn`` (None: the rule
+    of its params.in), contacts dumped every 500 steps. Returns the largest overlap over the
+    frames of the second half, over r_min, and the number of steps."""
+    from .io import iter_dump
+    from .runtime import deck_path, run_deck
+
+    bdir = Path(bdir)
+    rep = json.loads((bdir / "report.json").read_text())
+    kn_dt = kn if kn is not None else (
+        rep.get("kn_factor", 1.0) * contact_stiffness(rho_b, rep["semi_axis_a"], rep["r_min"]))
+    dt = collision_time(kn_dt, rep["r_min"], rho_b, eta=rep["eta_B"]) / 30.0
+    steps = int(math.ceil(duration / dt))
+    work = Path(workdir) if workdir else bdir / "settle"
+    work.mkdir(parents=True, exist_ok=True)
+    v = dict(SETTLE_MATERIAL, rho_B=rho_b, body=str((bdir / "body.data").resolve()),
+             params=str((bdir / "params.in").resolve()), settle=1e12,
+             t_max=(steps + 0.5) * dt, t_after=0, chunk=1000, thermo_every=500, dump_every=500,
+             restart_every=10 ** 9)
+    if kn is not None:
+        v["kn"] = kn
+    run_deck(deck_path("spinup", "in.spinup"), v, nprocs=nprocs, cwd=work, log="log.lammps")
+    late = [float(np.max(fr["overlap"])) for fr in iter_dump(work / "contacts.dump", sort=False)
+            if fr.timestep >= steps // 2 and len(fr)]
+    if not late:
+        raise RuntimeError(f"{work}: no contacts dumped in the second half of the settling hold")
+    if not keep_files:
+        shutil.rmtree(work, ignore_errors=True)
+    return max(late) / rep["r_min"], steps
 
 
 def morton_order(x: np.ndarray, bits: int = 10) -> np.ndarray:

@@ -216,3 +216,46 @@ print "EVALS $(f_grav[4])"
         np.abs(np.cross(x - com, f)).sum())
     assert net < 1e-13 and torque < 1e-13, (net, torque)
     assert "EVALS 1" in (tmp_path / "log.lammps").read_text()
+
+
+QUIET = HEAD + """
+set group all diameter 20 density 3000
+pair_style zero 20
+pair_coeff * *
+fix grav all gravity/tree mode ${mode} tol 1e-3 momentum ${momentum} check 1
+timestep 1
+""" + THERMO + """
+run 0
+displace_atoms all random 0.02 0.02 0.02 4321
+displace_atoms all rotate 0 0 0 0.3 0.4 0.87 40
+run 0
+write_dump all custom f.dump id mass x y z fx fy fz modify sort id format float %.17g
+"""
+
+
+@pytest.mark.parametrize("nprocs", [1, 2])
+@pytest.mark.parametrize("mode", ["tree", "fmm"])
+def test_quiet_step_turns_and_balances_the_stored_field(tmp_path, mode, nprocs):
+    """The common step of a body at rest in its frame: every particle off the rigid motion by
+    less than the tolerance (random offsets up to 0.02 m in a 150-m ball, tol 1e-3), so nobody
+    is summed afresh. The stored field, turned by the fitted 40-degree rotation, agrees with a
+    fresh tree evaluation at the new positions to the tree's error (a wrong turn would be off
+    by O(1)); with momentum yes its net force and torque about the centre of mass vanish to
+    round-off, while without the balance the offsets leave a torque far above round-off."""
+    out = {}
+    for mom in ("yes", "no"):
+        d = tmp_path / mom
+        d.mkdir()
+        run_lammps(QUIET, d, variables={"mode": mode, "momentum": mom}, nprocs=nprocs)
+        t = _thermo(d)
+        assert t[EVALS][-1] == 1 and t[MOVERS][-1] == 0
+        assert 0 < t[ESTIMATE][-1] < 1e-3
+        assert t[CHECK_RMS][-1] < 3e-3, t[CHECK_RMS][-1]
+        dmp = np.loadtxt(d / "f.dump", skiprows=9)
+        m, x, f = dmp[:, 1], dmp[:, 2:5], dmp[:, 5:8]
+        com = (m[:, None] * x).sum(axis=0) / m.sum()
+        tq = np.cross(x - com, f)
+        out[mom] = (np.abs(f.sum(axis=0)).max() / np.abs(f).sum(),
+                    np.abs(tq.sum(axis=0)).max() / np.abs(tq).sum())
+    assert max(out["yes"]) < 1e-13, out
+    assert out["no"][1] > 1e-9, out

@@ -111,10 +111,11 @@ void best_rotation(const double *H, double *R)
 FixGravityTree::FixGravityTree(LAMMPS *lmp, int narg, char **arg) :
     Fix(lmp, narg, arg), refresh_every(1), refresh_tol(0.0), every_max(1000), movers_max(0.005),
     check_every(0), soft(-1.0), momentum(true), ntotal(0), field_valid(false), last_refresh(-1),
-    ref_size(0.0), tree_valid(false), err_est(0.0), nmovers(0.0), check_rms(0.0), check_max(0.0),
-    energy(0.0), energy_corr_local(0.0), energy_corr_step(-1), energy_step(-1), energy_now(0.0),
-    time_last(0.0), time_total(0.0), time_force(0.0), nevals(0.0), inter_pp(0.0), inter_pc(0.0),
-    inter_cc(0.0), cpu_last(0.0), treedepth_out(0.0), ncells_out(0.0)
+    ref_size(0.0), tree_valid(false), fit_ref_valid(false), fit_mass(0.0), err_est(0.0),
+    nmovers(0.0), check_rms(0.0), check_max(0.0), energy(0.0), energy_corr_local(0.0),
+    energy_corr_step(-1), energy_step(-1), energy_now(0.0), time_last(0.0), time_total(0.0),
+    time_force(0.0), nevals(0.0), inter_pp(0.0), inter_pc(0.0), inter_cc(0.0), cpu_last(0.0),
+    treedepth_out(0.0), ncells_out(0.0)
 {
   com_all[0] = com_all[1] = com_all[2] = 0.0;
   ref_com[0] = ref_com[1] = ref_com[2] = 0.0;
@@ -591,6 +592,7 @@ void FixGravityTree::store_field()
   set_reference();
   for (int k = 0; k < 9; ++k) rot[k] = (k % 4 == 0) ? 1.0 : 0.0;
   fit_out.assign(ntotal, 0);
+  fit_ref_valid = false;
   field_valid = true;
 }
 
@@ -685,6 +687,25 @@ void FixGravityTree::set_reference()
 }
 
 /* ----------------------------------------------------------------------
+   mode tol: mass and centre at the refresh of the particles in the rigid fit (not fit_out),
+   from the stored arrays in stored order: the same numbers on every rank and rank count
+------------------------------------------------------------------------- */
+
+void FixGravityTree::fit_reference()
+{
+  double mt = 0.0, c[3] = {0.0, 0.0, 0.0};
+  const size_t nf = fm.size();
+  for (size_t s = 0; s < nf; ++s) {
+    if (fit_out[s]) continue;
+    mt += fm[s];
+    for (int d = 0; d < 3; ++d) c[d] += fm[s] * fx0[3 * s + d];
+  }
+  fit_mass = mt;
+  for (int d = 0; d < 3; ++d) fit_com[d] = mt > 0.0 ? c[d] / mt : 0.0;
+  fit_ref_valid = true;
+}
+
+/* ----------------------------------------------------------------------
    mode tol, between refreshes (docs/fix_gravity_tree.md, "Error-controlled refresh").
    The field depends only on relative positions, so the stored field is carried along with the
    best-fitting rigid motion of the group since the refresh (centre of mass X, rotation R:
@@ -722,74 +743,160 @@ bool FixGravityTree::reuse_tolerant()
   // The rigid motion is fitted to the particles that are not movers: a particle flagged once
   // stays out of the fit until the next refresh (fit_out), and a pass that flags new movers is
   // repeated without them, so that debris does not drag the fit of the body. Each pass reduces
-  // the centre of mass of the fitted particles now (X) and at the refresh (X0) and the
-  // cross-covariance H = sum m (x0 - X0) x^T (sum m (x0 - X0) = 0, so H needs no current centre).
+  // the centre of mass of the fitted particles now (X) and the cross-covariance
+  // H = sum m (x0 - X0) x^T (sum m (x0 - X0) = 0, so H needs no current centre); their centre
+  // X0 and mass at the refresh come from the stored arrays (fit_reference).
   const double L = ref_size > 0.0 ? ref_size : 1.0;
-  std::vector<double> y(3 * (size_t) n), e(n);
-  std::vector<char> is_mover(n, 0);
+  const double L2 = L * L, tol2 = refresh_tol * refresh_tol;
+  ybuf.resize(3 * (size_t) n);
+  mover_buf.assign(n, 0);
+  double *const y = ybuf.data();
+  char *const is_mover = mover_buf.data();
+  const bool balanced = momentum && gset.mode != rubble::gravity::Mode::direct;
   double X[3], X0[3];
+  // Sums for the step without movers (the common one, filled by the last pass): mass moments of
+  // the positions y about the refresh's centre (10, as mass_sums), the force and the torque
+  // about that centre of the stored field (6), and the energy change to first order
+  double quiet[16];
+  double corr_quiet = 0.0, emax = 0.0;
+  int nloc = 0, nmov = 0;
   for (int pass = 0; pass < 4; ++pass) {
-    // the reference centre of the fitted particles is needed before H: one reduction for it
-    double l4[4] = {0.0, 0.0, 0.0, 0.0}, t4[4];
+    if (!fit_ref_valid) fit_reference();
+    if (!(fit_mass > 0.0)) return false;
+    for (int d = 0; d < 3; ++d) X0[d] = fit_com[d];
+    // (the sums are kept in a local array that nothing else can see, so that the compiler may
+    // hold them in registers; `loc` is handed to MPI only after the loop)
+    double sum[12] = {0.0}, loc[12], tot[12];
     for (int k = 0; k < n; ++k) {
       if (fit_out[sidx[k]]) continue;
       const int i = mine[k];
       const double m = rmass ? rmass[i] : tmass[type[i]];
       const double *x0 = &fx0[3 * (size_t) sidx[k]];
-      l4[0] += m;
-      for (int d = 0; d < 3; ++d) l4[1 + d] += m * x0[d];
-    }
-    MPI_Allreduce(l4, t4, 4, MPI_DOUBLE, MPI_SUM, world);
-    if (!(t4[0] > 0.0)) return false;
-    for (int d = 0; d < 3; ++d) X0[d] = t4[1 + d] / t4[0];
-    double loc[12] = {0.0}, tot[12];
-    for (int k = 0; k < n; ++k) {
-      if (fit_out[sidx[k]]) continue;
-      const int i = mine[k];
-      const double m = rmass ? rmass[i] : tmass[type[i]];
-      const double *x0 = &fx0[3 * (size_t) sidx[k]];
-      for (int d = 0; d < 3; ++d) loc[d] += m * x[i][d];
+      for (int d = 0; d < 3; ++d) sum[d] += m * x[i][d];
       for (int a = 0; a < 3; ++a)
-        for (int b = 0; b < 3; ++b) loc[3 + 3 * a + b] += m * (x0[a] - X0[a]) * x[i][b];
+        for (int b = 0; b < 3; ++b) sum[3 + 3 * a + b] += m * (x0[a] - X0[a]) * x[i][b];
     }
+    std::copy(sum, sum + 12, loc);
     MPI_Allreduce(loc, tot, 12, MPI_DOUBLE, MPI_SUM, world);
-    for (int d = 0; d < 3; ++d) X[d] = tot[d] / t4[0];
+    for (int d = 0; d < 3; ++d) X[d] = tot[d] / fit_mass;
     best_rotation(tot + 3, rot);
 
-    // current positions in the reference frame, y = X0 + R^T (x - X), and the estimates e
+    // current positions in the reference frame, y = X0 + R^T (x - X), and the estimates
+    // e_k = delta_k / max(d_k, L), as squares (the mover test needs no square root)
     int fresh_out = 0;
+    nloc = 0;
+    double qsum[16] = {0.0}, corr = 0.0, e2num = 0.0, e2den = 1.0;
     for (int k = 0; k < n; ++k) {
       const int i = mine[k];
       const int si = sidx[k];
       const double q[3] = {x[i][0] - X[0], x[i][1] - X[1], x[i][2] - X[2]};
+      const double *x0 = &fx0[3 * (size_t) si];
+      const double *a0 = &facc[3 * (size_t) si];
       double *yk = &y[3 * (size_t) k];
       double dd = 0.0, qq = 0.0;
       for (int c = 0; c < 3; ++c) {
         yk[c] = X0[c] + rot[c] * q[0] + rot[3 + c] * q[1] + rot[6 + c] * q[2];
-        dd += (yk[c] - fx0[3 * (size_t) si + c]) * (yk[c] - fx0[3 * (size_t) si + c]);
+        dd += (yk[c] - x0[c]) * (yk[c] - x0[c]);
         qq += q[c] * q[c];
       }
-      e[k] = std::sqrt(dd) / std::max(std::sqrt(qq), L);
-      is_mover[k] = e[k] > refresh_tol;
+      // e^2 = dd / den, compared by cross-multiplication (no division on the common path)
+      const double den = std::max(qq, L2);
+      is_mover[k] = dd > tol2 * den;
+      nloc += is_mover[k];
       if (is_mover[k] && !fit_out[si]) ++fresh_out;
+      if (!is_mover[k] && dd * e2den > e2num * den) {
+        e2num = dd;
+        e2den = den;
+      }
+      const double m = rmass ? rmass[i] : tmass[type[i]];
+      for (int c = 0; c < 3; ++c) corr -= m * a0[c] * (yk[c] - x0[c]);
+      if (balanced) {
+        const double p[3] = {yk[0] - ref_com[0], yk[1] - ref_com[1], yk[2] - ref_com[2]};
+        const double f[3] = {m * a0[0], m * a0[1], m * a0[2]};
+        qsum[0] += m;
+        qsum[1] += m * p[0];
+        qsum[2] += m * p[1];
+        qsum[3] += m * p[2];
+        qsum[4] += m * p[0] * p[0];
+        qsum[5] += m * p[1] * p[1];
+        qsum[6] += m * p[2] * p[2];
+        qsum[7] += m * p[0] * p[1];
+        qsum[8] += m * p[0] * p[2];
+        qsum[9] += m * p[1] * p[2];
+        qsum[10] += f[0];
+        qsum[11] += f[1];
+        qsum[12] += f[2];
+        qsum[13] += p[1] * f[2] - p[2] * f[1];
+        qsum[14] += p[2] * f[0] - p[0] * f[2];
+        qsum[15] += p[0] * f[1] - p[1] * f[0];
+      }
     }
-    int any = 0;
-    MPI_Allreduce(&fresh_out, &any, 1, MPI_INT, MPI_SUM, world);
-    if (any == 0) break;
+    std::copy(qsum, qsum + 16, quiet);
+    corr_quiet = corr;
+    emax = std::sqrt(e2num / e2den);
+    int cnt[2] = {fresh_out, nloc}, cnt_all[2];
+    MPI_Allreduce(cnt, cnt_all, 2, MPI_INT, MPI_SUM, world);
+    nmov = cnt_all[1];
+    if (cnt_all[0] == 0) break;
     // leave the new movers out of the fit (on every rank: the flags are by stored index)
     std::vector<int> mine_new, all_new;
     for (int k = 0; k < n; ++k)
       if (is_mover[k] && !fit_out[sidx[k]]) mine_new.push_back(sidx[k]);
     allgather_all(world, MPI_INT, mine_new, all_new);
     for (const int si : all_new) fit_out[si] = 1;
+    fit_ref_valid = false;
     if (pass == 3) return false;    // the fit does not settle: refresh
   }
+  if (nmov > movers_max * ntotal) return false;
   const double *R = rot;
+  double eall = 0.0;
+
+  if (nmov == 0) {
+    // No movers (a body at rest in its frame, the common step): the stored field at the
+    // refresh's positions, balanced about the current positions, turned by R. The same sums as
+    // mass_sums() and balance_sums() below, taken in the loop above and reduced at once; the
+    // torque about the centre of mass c from the one about ref_com: T = T' - c x F.
+    MPI_Allreduce(&emax, &eall, 1, MPI_DOUBLE, MPI_MAX, world);
+    double u[3] = {0.0, 0.0, 0.0}, w[3] = {0.0, 0.0, 0.0}, c[3] = {0.0, 0.0, 0.0};
+    if (balanced) {
+      double tot[16];
+      MPI_Allreduce(quiet, tot, 16, MPI_DOUBLE, MPI_SUM, world);
+      const rubble::gravity::MassBalance bal = rubble::gravity::mass_balance_from_sums(tot);
+      if (bal.mass > 0.0) {
+        for (int d = 0; d < 3; ++d) c[d] = bal.com[d];
+        const double *F = tot + 10;
+        const double T[3] = {tot[13] - (c[1] * F[2] - c[2] * F[1]),
+                             tot[14] - (c[2] * F[0] - c[0] * F[2]),
+                             tot[15] - (c[0] * F[1] - c[1] * F[0])};
+        const double *J = bal.inv_inertia;
+        for (int d = 0; d < 3; ++d) {
+          u[d] = F[d] / bal.mass;
+          w[d] = J[3 * d] * T[0] + J[3 * d + 1] * T[1] + J[3 * d + 2] * T[2];
+        }
+      }
+    }
+    for (int k = 0; k < n; ++k) {
+      const int s = sidx[k];
+      const double *yk = &y[3 * (size_t) k];
+      const double r[3] = {yk[0] - ref_com[0] - c[0], yk[1] - ref_com[1] - c[1],
+                           yk[2] - ref_com[2] - c[2]};
+      const double a[3] = {facc[3 * (size_t) s] - (u[0] + (w[1] * r[2] - w[2] * r[1])),
+                           facc[3 * (size_t) s + 1] - (u[1] + (w[2] * r[0] - w[0] * r[2])),
+                           facc[3 * (size_t) s + 2] - (u[2] + (w[0] * r[1] - w[1] * r[0]))};
+      for (int d = 0; d < 3; ++d)
+        acc[3 * k + d] = R[3 * d] * a[0] + R[3 * d + 1] * a[1] + R[3 * d + 2] * a[2];
+      phi[k] = fphi[s];
+    }
+    nmovers = 0.0;
+    err_est = eall;
+    energy_corr_local = corr_quiet;
+    energy_corr_step = update->ntimestep;
+    return true;
+  }
 
   std::vector<double> mov;    // per local mover: stored index, mass, y (3)
   std::vector<int> qs;        // stored indices of my movers, and their positions y
   std::vector<double> qy;
-  double emax = 0.0;
   for (int k = 0; k < n; ++k) {
     const int i = mine[k];
     const double *yk = &y[3 * (size_t) k];
@@ -799,14 +906,8 @@ bool FixGravityTree::reuse_tolerant()
       mov.push_back(sidx[k]);
       mov.push_back(rmass ? rmass[i] : tmass[type[i]]);
       mov.insert(mov.end(), yk, yk + 3);
-    } else {
-      emax = std::max(emax, e[k]);
     }
   }
-  int nloc = static_cast<int>(mov.size() / 5), nmov = 0;
-  MPI_Allreduce(&nloc, &nmov, 1, MPI_INT, MPI_SUM, world);
-  if (nmov > movers_max * ntotal) return false;
-  double eall = 0.0;
   MPI_Allreduce(&emax, &eall, 1, MPI_DOUBLE, MPI_MAX, world);
 
   // every mover on every rank, in stored order (the same sums on any number of ranks)
@@ -871,7 +972,7 @@ bool FixGravityTree::reuse_tolerant()
   if (momentum && gset.mode != rubble::gravity::Mode::direct) {
     // the same balance as after an evaluation, in the frame of the refresh (positions y about
     // its centre of mass): the movers' walks and corrections are not pairwise symmetric either
-    std::vector<double> yc(y), mk(n);
+    std::vector<double> yc(y, y + 3 * (size_t) n), mk(n);
     for (int k = 0; k < n; ++k) {
       const int i = mine[k];
       mk[k] = rmass ? rmass[i] : tmass[type[i]];
@@ -1087,6 +1188,7 @@ void FixGravityTree::restart(char *buf)
     }
     tree_valid = false;
     fit_out.assign(nf, 0);
+    fit_ref_valid = false;
   }
 }
 

@@ -74,6 +74,10 @@ class FixGravityTree : public Fix {
   double ref_size;                        // sqrt(5/3) x mass-weighted RMS radius at the refresh
   bool tree_valid;                        // the library holds the tree of the refresh
   std::vector<char> fit_out;              // sorted order: left out of the rigid fit (movers)
+  bool fit_ref_valid;                     // fit_mass, fit_com hold the fitted particles' values
+  double fit_mass, fit_com[3];            // mass and centre at the refresh of the fitted ones
+  std::vector<double> ybuf;               // reuse scratch: positions mapped back (mine order)
+  std::vector<char> mover_buf;            // reuse scratch: movers of this step (mine order)
   double rot[9];                          // rigid turn of the group since the refresh (row-major)
   double err_est;                         // largest error estimate of a reused field this step
   double nmovers;                         // particles evaluated afresh this step
@@ -105,6 +109,7 @@ class FixGravityTree : public Fix {
   bool reuse_tolerant();
   int stored_indices();
   void set_reference();
+  void fit_reference();
   void check_field();
   void balance(const double *x, const double *m, double *a, const char *tg);
   double current_energy();

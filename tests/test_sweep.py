@@ -27,6 +27,19 @@ def test_spec_grids_have_the_published_shape():
     assert len({sweep.case_id(c) for c in tri}) == len(tri)
 
 
+def test_grid_files_in_inputs_are_subsets_of_the_paper_grid():
+    """The grid files of inputs/sweeps load, and their material cases are cases of the paper's
+    spin-up grid (so their results sit in the same tables)."""
+    spin = {(c["mu_s"], c["beta"], c["c"], c["rho_bulk"]) for c in sweep.spec_cases("spinup")}
+    files = sorted((HERE.parent / "inputs" / "sweeps").glob("*.json"))
+    assert files
+    for f in files:
+        g = sweep.load_grid(f)
+        assert g["kind"] == "spinup"
+        for c in g["cases"]:
+            assert (c["mu_s"], c["beta"], c["c"], c["rho_bulk"]) in spin, (f.name, c)
+
+
 def grid_file(tmp_path):
     g = {"kind": "triaxial", "runner": "sweep_synthetic:case",
          "grid": {"mu_s": [0.5, 1.0], "beta": [0.5], "c": [0.0], "sigma3": [50e3, 100e3, 200e3]}}

@@ -36,6 +36,23 @@ namespace {
 // which stays in the L1 cache between the three passes. A multiple of 8, so that a padded batch
 // fills whole SIMD vectors of any width up to 8 doubles.
 constexpr int BATCH = 64;
+// how many contacts ahead the gather pass asks for the memory it will read
+constexpr int PREFETCH = 16;
+
+// a hint to the cache (GCC and Clang; nothing elsewhere): `for_write` if the line will be
+// written
+inline void prefetch(const void *p, bool for_write = false)
+{
+#if defined(__GNUC__)
+  if (for_write)
+    __builtin_prefetch(p, 1);
+  else
+    __builtin_prefetch(p, 0);
+#else
+  (void) p;
+  (void) for_write;
+#endif
+}
 
 // clang-format off
 enum BatchColumn {
@@ -348,6 +365,18 @@ void PairRubble::batch_loop(bool advance, bool apply, double &maxratio, double &
 
     // ---- gather the rest of what the laws read, for the touching pairs only
     for (int k = 0; k < nb; ++k) {
+      if (PREFETCH > 0 && k + PREFETCH < nb) {
+        // the springs and the partner's velocities of a contact a few ahead: the springs are
+        // read in ascending but irregular order, which the hardware prefetcher misses
+        const double *hp = hist + (bigint) be[k + PREFETCH] * NHIST;
+        prefetch(hp);
+        prefetch(hp + NHIST - 1);
+        const int jp = bj[k + PREFETCH];
+        prefetch(vf + 3 * jp);
+        prefetch(wf + 3 * jp);
+        prefetch(ff + 3 * jp, true);
+        prefetch(tf + 3 * jp, true);
+      }
       const int i = bi[k];
       const int j = bj[k];
       const tagint itag = tag[i], jtag = tag[j];

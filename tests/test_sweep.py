@@ -171,6 +171,13 @@ def test_real_spinup_sweep_case_finds_critical_period(tmp_path):
     assert res["T_c_s"] < 4 * 3600
     assert res["I1"] > 0 and res["sqrtJ2"] > 0
     assert "T_c@2.4" in (out / "spinup_table.md").read_text()
+    # the per-case table: T_c in seconds and the failure point's angle, from the same result
+    from rubble.theory import friction_angle
+
+    row = [ln for ln in (out / "spinup_cases.md").read_text().splitlines()
+           if ln.startswith("| 0.5 ")][0].split("|")[1:-1]
+    assert float(row[5]) == round(res["T_c_s"])
+    assert abs(float(row[10]) - friction_angle(res["sqrtJ2"] / res["I1"])) < 0.06
 
 
 def test_spinup_case_passes_the_gravity_solver_keys_to_the_deck(tmp_path, monkeypatch):

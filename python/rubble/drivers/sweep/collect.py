@@ -90,8 +90,40 @@ def collect(outdir: Path, write: bool = True) -> dict:
                inner_values=inner_values)
     if write:
         _write_tables(outdir, out)
+        if kind == "spinup":
+            _write_spinup_cases(outdir, results, len(meta["cases"]))
         _write_figures(outdir, out)
     return out
+
+
+def _write_spinup_cases(outdir: Path, results: List[dict], n_cases: int) -> None:
+    """One row per finished spin-up case (spinup_cases.md): T_c by holds, the disruption period
+    of the path, the failure RVE's invariants and the friction angle of that single point (the
+    Drucker-Prager line through the origin, docs/model.md eq. (18)), and the wall time."""
+    from ...analysis.strength import friction_angle
+
+    head = ["mu_s", "beta", "c (Pa)", "rho_B (g/cc)", "T_c (h)", "T_c (s)", "holds",
+            "disruption (h)", "I1 (Pa)", "sqrt(J2) (Pa)", "phi of the point (deg)", "wall (s)",
+            "ranks"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---:|" * len(head)]
+    for r in sorted(results, key=lambda r: (r["params"].get("c", 0), r["params"]["mu_s"],
+                                            r["params"]["beta"], r["params"]["rho_bulk"])):
+        p, res = r["params"], r["result"]
+        i1, sj = res.get("I1"), res.get("sqrtJ2")
+        phi = (friction_angle(sj / i1) if i1 and sj is not None and p.get("c", 0) == 0
+               else None)
+        cells = [_fmt(p["mu_s"]), _fmt(p["beta"]), _fmt(p.get("c", 0)),
+                 _fmt(p["rho_bulk"] / 1e3), _fmt(res.get("T_c"), ".3f"),
+                 _fmt(res.get("T_c_s"), ".0f"), str(len(res.get("ladder", []))),
+                 _fmt(res.get("T_disruption_h"), ".3f"), _fmt(i1), _fmt(sj), _fmt(phi, ".1f"),
+                 _fmt(r.get("wall_seconds"), ".0f"), str(r.get("nprocs", ""))]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", f"{len(results)} of {n_cases} cases finished. T_c: the critical period found "
+              "by creep-stability holds restarted from the path; disruption: the period at which "
+              "alpha_1 fell to half its initial value on the path; I1, sqrt(J2): the failure RVE "
+              "of the last stable hold (for c = 0 the RVE with the largest sqrt(J2)/I1); phi of "
+              "the point: s = sqrt(J2)/I1 read as a Drucker-Prager slope through the origin."]
+    (outdir / "spinup_cases.md").write_text("\n".join(lines) + "\n")
 
 
 def _cohesive_failure_points(results: List[dict]) -> List[dict]:

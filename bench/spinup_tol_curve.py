@@ -22,6 +22,9 @@ import json
 import sys
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "python"))
+from rubble.drivers.sweep.cases import SPINUP_PRESETS  # noqa: E402
+
 
 def load(outdir: Path):
     rows = []
@@ -70,6 +73,10 @@ def main(argv=None) -> int:
                 ax.annotate(f"tol {r['tol']:g}", (r["wall"], abs(r[key] - ref[key])),
                             textcoords="offset points", xytext=(4, 4), fontsize=8)
         ax.axvline(ref["wall"], color="grey", ls=":", label="every step (reference)")
+        bisect = SPINUP_PRESETS.get(ref["preset"], (None, None, None))[2]
+        if bisect:
+            ax.axhline(bisect, color="grey", ls="--", lw=0.8,
+                       label=f"T_c bisection tolerance ({bisect:g} s)")
         ax.set_xlabel("wall time of the case (s)")
         ax.set_ylabel("|difference from every step| (s)")
         ax.set_title(f"gravity refresh tolerance, preset {ref['preset']}")

@@ -18,18 +18,17 @@ is within the bisection's own resolution; the disruption period has no such floo
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "python"))
 from rubble.drivers.sweep.cases import SPINUP_PRESETS  # noqa: E402
+from rubble.drivers.sweep.collect import finished_results  # noqa: E402
 
 
 def load(outdir: Path):
     rows = []
-    for f in sorted((outdir / "cases").glob("*/result.json")):
-        d = json.loads(f.read_text())
+    for d in finished_results(outdir)[1]:
         tol = float(d["params"].get("grav_tol", 1e-4))
         r = d["result"]
         rows.append(dict(tol=tol, T_c=r["T_c_s"], T_d=r["T_disruption_h"] * 3600.0,

@@ -365,9 +365,10 @@ void PairRubble::batch_loop(bool advance, bool apply, double &maxratio, double &
 
     // ---- gather the rest of what the laws read, for the touching pairs only
     for (int k = 0; k < nb; ++k) {
-      if (PREFETCH > 0 && k + PREFETCH < nb) {
-        // the springs and the partner's velocities of a contact a few ahead: the springs are
-        // read in ascending but irregular order, which the hardware prefetcher misses
+      if (k + PREFETCH < nb) {
+        // the springs and the partner's velocity, spin, force and torque of a contact a few
+        // ahead: the springs are read in ascending but irregular order, which the hardware
+        // prefetcher misses
         const double *hp = hist + (bigint) be[k + PREFETCH] * NHIST;
         prefetch(hp);
         prefetch(hp + NHIST - 1);

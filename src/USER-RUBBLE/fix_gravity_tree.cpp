@@ -673,9 +673,13 @@ bool FixGravityTree::reuse_field()
 
 void FixGravityTree::set_reference()
 {
-  double mt = 0.0, r2 = 0.0;
-  stored_centre(nullptr, mt, ref_com);
+  double mt = 0.0, c[3] = {0.0, 0.0, 0.0}, r2 = 0.0;
   const size_t nf = fm.size();
+  for (size_t s = 0; s < nf; ++s) {
+    mt += fm[s];
+    for (int d = 0; d < 3; ++d) c[d] += fm[s] * fx0[3 * s + d];
+  }
+  for (int d = 0; d < 3; ++d) ref_com[d] = mt > 0.0 ? c[d] / mt : 0.0;
   for (size_t s = 0; s < nf; ++s)
     for (int d = 0; d < 3; ++d)
       r2 += fm[s] * (fx0[3 * s + d] - ref_com[d]) * (fx0[3 * s + d] - ref_com[d]);
@@ -683,21 +687,22 @@ void FixGravityTree::set_reference()
 }
 
 /* ----------------------------------------------------------------------
-   mass and centre at the refresh of the stored particles, without those flagged in skip (if
-   given), from the stored arrays in stored order: the same numbers on every rank and rank count
+   mode tol: mass and centre at the refresh of the particles in the rigid fit (not fit_out),
+   from the stored arrays in stored order: the same numbers on every rank and rank count
 ------------------------------------------------------------------------- */
 
-void FixGravityTree::stored_centre(const char *skip, double &mass, double com[3]) const
+void FixGravityTree::fit_reference()
 {
   double mt = 0.0, c[3] = {0.0, 0.0, 0.0};
   const size_t nf = fm.size();
   for (size_t s = 0; s < nf; ++s) {
-    if (skip && skip[s]) continue;
+    if (fit_out[s]) continue;
     mt += fm[s];
     for (int d = 0; d < 3; ++d) c[d] += fm[s] * fx0[3 * s + d];
   }
-  mass = mt;
-  for (int d = 0; d < 3; ++d) com[d] = mt > 0.0 ? c[d] / mt : 0.0;
+  fit_mass = mt;
+  for (int d = 0; d < 3; ++d) fit_com[d] = mt > 0.0 ? c[d] / mt : 0.0;
+  fit_ref_valid = true;
 }
 
 /* ----------------------------------------------------------------------
@@ -740,7 +745,7 @@ bool FixGravityTree::reuse_tolerant()
   // repeated without them, so that debris does not drag the fit of the body. Each pass reduces
   // the centre of mass of the fitted particles now (X) and the cross-covariance
   // H = sum m (x0 - X0) x^T (sum m (x0 - X0) = 0, so H needs no current centre); their centre
-  // X0 and mass at the refresh come from the stored arrays (stored_centre).
+  // X0 and mass at the refresh come from the stored arrays (fit_reference).
   const double L = ref_size > 0.0 ? ref_size : 1.0;
   const double L2 = L * L, tol2 = refresh_tol * refresh_tol;
   ybuf.resize(3 * (size_t) n);
@@ -756,10 +761,7 @@ bool FixGravityTree::reuse_tolerant()
   double corr_quiet = 0.0, emax = 0.0;
   int nloc = 0, nmov = 0;
   for (int pass = 0; pass < 4; ++pass) {
-    if (!fit_ref_valid) {
-      stored_centre(fit_out.data(), fit_mass, fit_com);
-      fit_ref_valid = true;
-    }
+    if (!fit_ref_valid) fit_reference();
     if (!(fit_mass > 0.0)) return false;
     for (int d = 0; d < 3; ++d) X0[d] = fit_com[d];
     // (the sums are kept in a local array that nothing else can see, so that the compiler may
@@ -811,8 +813,22 @@ bool FixGravityTree::reuse_tolerant()
       if (balanced) {
         const double p[3] = {yk[0] - ref_com[0], yk[1] - ref_com[1], yk[2] - ref_com[2]};
         const double f[3] = {m * a0[0], m * a0[1], m * a0[2]};
-        rubble::gravity::add_mass_moments(qsum, m, p);
-        rubble::gravity::add_force_torque(qsum + 10, p, f);
+        qsum[0] += m;
+        qsum[1] += m * p[0];
+        qsum[2] += m * p[1];
+        qsum[3] += m * p[2];
+        qsum[4] += m * p[0] * p[0];
+        qsum[5] += m * p[1] * p[1];
+        qsum[6] += m * p[2] * p[2];
+        qsum[7] += m * p[0] * p[1];
+        qsum[8] += m * p[0] * p[2];
+        qsum[9] += m * p[1] * p[2];
+        qsum[10] += f[0];
+        qsum[11] += f[1];
+        qsum[12] += f[2];
+        qsum[13] += p[1] * f[2] - p[2] * f[1];
+        qsum[14] += p[2] * f[0] - p[0] * f[2];
+        qsum[15] += p[0] * f[1] - p[1] * f[0];
       }
     }
     std::copy(qsum, qsum + 16, quiet);
@@ -837,9 +853,9 @@ bool FixGravityTree::reuse_tolerant()
 
   if (nmov == 0) {
     // No movers (a body at rest in its frame, the common step): the stored field at the
-    // refresh's positions, balanced about the current positions, turned by R. The terms of
-    // mass_sums() and balance_sums() (below) were taken in the loop above and are reduced at
-    // once; the torque about the centre of mass c from the one about ref_com: T = T' - c x F.
+    // refresh's positions, balanced about the current positions, turned by R. The same sums as
+    // mass_sums() and balance_sums() below, taken in the loop above and reduced at once; the
+    // torque about the centre of mass c from the one about ref_com: T = T' - c x F.
     MPI_Allreduce(&emax, &eall, 1, MPI_DOUBLE, MPI_MAX, world);
     double u[3] = {0.0, 0.0, 0.0}, w[3] = {0.0, 0.0, 0.0}, c[3] = {0.0, 0.0, 0.0};
     if (balanced) {
@@ -849,13 +865,14 @@ bool FixGravityTree::reuse_tolerant()
       if (bal.mass > 0.0) {
         for (int d = 0; d < 3; ++d) c[d] = bal.com[d];
         const double *F = tot + 10;
-        const double ft[6] = {F[0],
-                              F[1],
-                              F[2],
-                              tot[13] - (c[1] * F[2] - c[2] * F[1]),
-                              tot[14] - (c[2] * F[0] - c[0] * F[2]),
-                              tot[15] - (c[0] * F[1] - c[1] * F[0])};
-        rubble::gravity::balance_rates(bal, ft, u, w);
+        const double T[3] = {tot[13] - (c[1] * F[2] - c[2] * F[1]),
+                             tot[14] - (c[2] * F[0] - c[0] * F[2]),
+                             tot[15] - (c[0] * F[1] - c[1] * F[0])};
+        const double *J = bal.inv_inertia;
+        for (int d = 0; d < 3; ++d) {
+          u[d] = F[d] / bal.mass;
+          w[d] = J[3 * d] * T[0] + J[3 * d + 1] * T[1] + J[3 * d + 2] * T[2];
+        }
       }
     }
     for (int k = 0; k < n; ++k) {
@@ -863,8 +880,9 @@ bool FixGravityTree::reuse_tolerant()
       const double *yk = &y[3 * (size_t) k];
       const double r[3] = {yk[0] - ref_com[0] - c[0], yk[1] - ref_com[1] - c[1],
                            yk[2] - ref_com[2] - c[2]};
-      double a[3] = {facc[3 * (size_t) s], facc[3 * (size_t) s + 1], facc[3 * (size_t) s + 2]};
-      rubble::gravity::balance_correct_one(u, w, r, a);
+      const double a[3] = {facc[3 * (size_t) s] - (u[0] + (w[1] * r[2] - w[2] * r[1])),
+                           facc[3 * (size_t) s + 1] - (u[1] + (w[2] * r[0] - w[0] * r[2])),
+                           facc[3 * (size_t) s + 2] - (u[2] + (w[0] * r[1] - w[1] * r[0]))};
       for (int d = 0; d < 3; ++d)
         acc[3 * k + d] = R[3 * d] * a[0] + R[3 * d + 1] * a[1] + R[3 * d + 2] * a[2];
       phi[k] = fphi[s];

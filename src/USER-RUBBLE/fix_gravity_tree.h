@@ -109,7 +109,7 @@ class FixGravityTree : public Fix {
   bool reuse_tolerant();
   int stored_indices();
   void set_reference();
-  void stored_centre(const char *skip, double &mass, double com[3]) const;
+  void fit_reference();
   void check_field();
   void balance(const double *x, const double *m, double *a, const char *tg);
   double current_energy();

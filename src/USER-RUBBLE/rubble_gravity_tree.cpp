@@ -670,7 +670,19 @@ void set_inverse_inertia(MassBalance &b, double xx, double yy, double zz, double
 void rubble::gravity::mass_sums(int n, const double *x, const double *m, double out[10])
 {
   double s[10] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0};
-  for (int i = 0; i < n; ++i) add_mass_moments(s, m[i], &x[3 * i]);
+  for (int i = 0; i < n; ++i) {
+    const double mi = m[i], px = x[3 * i], py = x[3 * i + 1], pz = x[3 * i + 2];
+    s[0] += mi;
+    s[1] += mi * px;
+    s[2] += mi * py;
+    s[3] += mi * pz;
+    s[4] += mi * px * px;
+    s[5] += mi * py * py;
+    s[6] += mi * pz * pz;
+    s[7] += mi * px * py;
+    s[8] += mi * px * pz;
+    s[9] += mi * py * pz;
+  }
   for (int k = 0; k < 10; ++k) out[k] += s[k];
 }
 
@@ -721,9 +733,15 @@ void rubble::gravity::balance_sums(const MassBalance &b, int n, const double *x,
   double f[6] = {0, 0, 0, 0, 0, 0};
   for (int i = 0; i < n; ++i) {
     if (target && !target[i]) continue;
-    const double fi[3] = {m[i] * acc[3 * i], m[i] * acc[3 * i + 1], m[i] * acc[3 * i + 2]};
-    const double r[3] = {x[3 * i] - b.com[0], x[3 * i + 1] - b.com[1], x[3 * i + 2] - b.com[2]};
-    add_force_torque(f, r, fi);
+    const double fx = m[i] * acc[3 * i], fy = m[i] * acc[3 * i + 1], fz = m[i] * acc[3 * i + 2];
+    const double rx = x[3 * i] - b.com[0], ry = x[3 * i + 1] - b.com[1],
+                 rz = x[3 * i + 2] - b.com[2];
+    f[0] += fx;
+    f[1] += fy;
+    f[2] += fz;
+    f[3] += ry * fz - rz * fy;
+    f[4] += rz * fx - rx * fz;
+    f[5] += rx * fy - ry * fx;
   }
   for (int k = 0; k < 6; ++k) out[k] += f[k];
 }
@@ -732,22 +750,18 @@ void rubble::gravity::balance_correct(const MassBalance &b, const double sums[6]
                                       const double *x, double *acc, const char *target)
 {
   if (!(b.mass > 0.0)) return;
-  double u[3], w[3];
-  balance_rates(b, sums, u, w);
+  const double u[3] = {sums[0] / b.mass, sums[1] / b.mass, sums[2] / b.mass};
+  const double *J = b.inv_inertia;
+  const double w[3] = {J[0] * sums[3] + J[1] * sums[4] + J[2] * sums[5],
+                       J[3] * sums[3] + J[4] * sums[4] + J[5] * sums[5],
+                       J[6] * sums[3] + J[7] * sums[4] + J[8] * sums[5]};
   for (int i = 0; i < n; ++i) {
     if (target && !target[i]) continue;
-    const double r[3] = {x[3 * i] - b.com[0], x[3 * i + 1] - b.com[1], x[3 * i + 2] - b.com[2]};
-    balance_correct_one(u, w, r, &acc[3 * i]);
-  }
-}
-
-void rubble::gravity::balance_rates(const MassBalance &b, const double sums[6], double u[3],
-                                    double w[3])
-{
-  const double *J = b.inv_inertia;
-  for (int d = 0; d < 3; ++d) {
-    u[d] = sums[d] / b.mass;
-    w[d] = J[3 * d] * sums[3] + J[3 * d + 1] * sums[4] + J[3 * d + 2] * sums[5];
+    const double rx = x[3 * i] - b.com[0], ry = x[3 * i + 1] - b.com[1],
+                 rz = x[3 * i + 2] - b.com[2];
+    acc[3 * i] -= u[0] + (w[1] * rz - w[2] * ry);
+    acc[3 * i + 1] -= u[1] + (w[2] * rx - w[0] * rz);
+    acc[3 * i + 2] -= u[2] + (w[0] * ry - w[1] * rx);
   }
 }
 

@@ -82,40 +82,6 @@ MassBalance mass_balance(int n, const double *x, const double *m);
 // the balance of their total
 void mass_sums(int n, const double *x, const double *m, double out[10]);
 MassBalance mass_balance_from_sums(const double sums[10]);
-// one particle's terms of mass_sums(): mass m at p (about the chosen point)
-inline void add_mass_moments(double s[10], double m, const double p[3])
-{
-  s[0] += m;
-  s[1] += m * p[0];
-  s[2] += m * p[1];
-  s[3] += m * p[2];
-  s[4] += m * p[0] * p[0];
-  s[5] += m * p[1] * p[1];
-  s[6] += m * p[2] * p[2];
-  s[7] += m * p[0] * p[1];
-  s[8] += m * p[0] * p[2];
-  s[9] += m * p[1] * p[2];
-}
-// one particle's terms of balance_sums(): its force f (out[0..2]) and torque r x f (out[3..5])
-inline void add_force_torque(double s[6], const double r[3], const double f[3])
-{
-  s[0] += f[0];
-  s[1] += f[1];
-  s[2] += f[2];
-  s[3] += r[1] * f[2] - r[2] * f[1];
-  s[4] += r[2] * f[0] - r[0] * f[2];
-  s[5] += r[0] * f[1] - r[1] * f[0];
-}
-// what balance_correct() removes, from the summed F and T about b.com (b.mass > 0): the uniform
-// acceleration u = F / M and the angular acceleration w = I^-1 T
-void balance_rates(const MassBalance &b, const double sums[6], double u[3], double w[3]);
-// a -= u + w x r for one particle at r from the centre of mass
-inline void balance_correct_one(const double u[3], const double w[3], const double r[3], double *a)
-{
-  a[0] -= u[0] + (w[1] * r[2] - w[2] * r[1]);
-  a[1] -= u[1] + (w[2] * r[0] - w[0] * r[2]);
-  a[2] -= u[2] + (w[0] * r[1] - w[1] * r[0]);
-}
 // F (out[0..2]) and T about b.com (out[3..5]) of the field acc on the targets (all if target ==
 // nullptr), added to out
 void balance_sums(const MassBalance &b, int n, const double *x, const double *m, const double *acc,

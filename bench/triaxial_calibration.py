@@ -26,18 +26,11 @@ import tempfile
 import time
 from pathlib import Path
 
+from rubble.analysis.published import PRESSURES, TABLE1
 from rubble.drivers import triaxial as T
 
-# Zhang et al. (2018), Table 1: set -> (mu_S, beta, c [Pa], phi [deg], phi half-width of the
-# 90% interval, C [Pa] and its half-width (None for c = 0), E at 50/100/200 kPa [Pa], nu at
-# 100 kPa)
-PUBLISHED = {
-    1: (0.3, 0.3, 0.0, 30.3, 0.2, None, (76.8e6, 100.5e6, 124.6e6), 0.277),
-    6: (0.5, 0.5, 0.0, 40.6, 0.5, None, (105.2e6, 121.9e6, 137.1e6), 0.237),
-    12: (1.0, 1.0, 0.0, 56.3, 0.0, None, (124.8e6, 136.1e6, 146.9e6), 0.215),
-    17: (0.5, 0.5, 313.8e3, 41.8, 1.3, (12.2e3, 8.6e3), (123.9e6, 132.4e6, 139.4e6), 0.219),
-}
-PRESSURES = (50e3, 100e3, 200e3)
+# Table 1's four sets (set -> mu_S, beta, c, phi, its 90% half-width, C, E at PRESSURES, nu)
+PUBLISHED = TABLE1
 
 
 def score(set_no: int, fit, runs) -> dict:

@@ -333,3 +333,38 @@ def test_collect_keeps_the_rows_of_an_optional_key_apart(tmp_path):
     table = (tmp_path / "triaxial_table.md").read_text().splitlines()
     assert "| slip |" in table[0]
     assert any("| reset |" in ln and "| 30.0 |" in ln for ln in table)
+
+
+def test_collect_shows_table1_only_for_the_sets_it_publishes(tmp_path):
+    """The published calibration (Zhang et al. 2018, Table 1) appears next to the rows of the
+    sets it gives (set 6: mu_S = beta = 0.5; set 17: the same with c = 313.8 kPa), with its
+    values as published, and is blank for a set it does not give (mu_S = 0.8, beta = 0.5)."""
+    from rubble.analysis.published import TABLE1, lookup
+
+    assert lookup(0.5, 0.5, 0.0)[0] == 6 and lookup(0.5, 0.5, 3.138e5)[0] == 17
+    assert lookup(0.8, 0.5, 0.0) is None and lookup(0.5, 0.5, 1e5) is None
+    cases, results = [], []
+    for mu, c in ((0.5, 0.0), (0.8, 0.0), (0.5, 313.8e3)):
+        sp = math.sin(math.radians(40.0))
+        for s3 in (5e4, 1e5, 2e5):
+            case = dict(mu_s=mu, beta=0.5, c=c, sigma3=s3)
+            q = 2 * s3 * sp / (1 - sp)
+            cases.append(case)
+            results.append(dict(I1=3 * s3 + q + c, sqrtJ2=q / math.sqrt(3.0), E=1e8, nu=0.25))
+    sweep.write_json_atomic(tmp_path / "sweep.json", dict(kind="triaxial", runner=None,
+                                                          preset="test", cases=cases))
+    for case, r in zip(cases, results):
+        sweep.write_json_atomic(sweep.result_path(tmp_path, case), dict(params=case, result=r))
+    rows = {(r["mu_s"], r["c"]): r for r in sweep.collect(tmp_path)["rows"]}
+    assert rows[(0.5, 0.0)]["table1_phi"] == 40.6 and rows[(0.5, 0.0)]["table1_set"] == 6
+    assert rows[(0.5, 0.0)]["table1_E@100kPa"] == TABLE1[6].E[1]
+    assert rows[(0.5, 313.8e3)]["table1_C"] == 12.2e3
+    assert "table1_phi" not in rows[(0.8, 0.0)]
+    table = (tmp_path / "triaxial_table.md").read_text().splitlines()
+    assert "| Table 1 phi (deg) |" in table[0]
+    by_mu = {ln.split("|")[1].strip() + "/" + ln.split("|")[3].strip(): ln for ln in table[2:5]}
+    assert "| 40.6 +- 0.5 |" in by_mu["0.5/0"] and "| 0.237 |" in by_mu["0.5/0"]
+    assert "| 41.8 +- 1.3 | 1.22e+04 +- 8.6e+03 |" in by_mu["0.5/3.14e+05"]
+    assert by_mu["0.8/0"].rstrip().endswith("| - | - | - | - | - |")
+    assert (tmp_path / "triaxial_phi.png").stat().st_size > 1000
+    assert (tmp_path / "triaxial_cohesion.png").stat().st_size > 1000

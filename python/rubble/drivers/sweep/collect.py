@@ -12,6 +12,8 @@ from typing import Dict, Iterable, List, Optional, Sequence
 
 import numpy as np
 
+from ...analysis.published import PRESSURES as PUBLISHED_PRESSURES
+from ...analysis.published import lookup
 from .cases import SPINUP_PRESETS
 from .grid import OPTIONAL_KEYS, SPINUP_SOLVER_KEYS
 from .run import result_path
@@ -39,6 +41,22 @@ def _fit(points: List[dict]):
     if len(pts) < 3:
         return None
     return DruckerPragerFit(0.90).compute(i1, sj)
+
+
+def _table1(row: dict) -> dict:
+    """Zhang et al. (2018) Table 1's values for the row's (mu_S, beta, c), if it publishes them
+    (rubble.analysis.published: sets 1, 6, 12 and 17 only); an empty dict otherwise."""
+    if not all(k in row for k in ("mu_s", "beta", "c")):
+        return {}
+    hit = lookup(float(row["mu_s"]), float(row["beta"]), float(row["c"]))
+    if hit is None:
+        return {}
+    k, s = hit
+    out = dict(table1_set=k, table1_phi=s.phi, table1_phi_half=s.phi_half, table1_nu=s.nu)
+    out.update({f"table1_E@{p / 1e3:g}kPa": e for p, e in zip(PUBLISHED_PRESSURES, s.E)})
+    if s.C is not None:
+        out.update(table1_C=s.C[0], table1_C_half=s.C[1])
+    return out
 
 
 def _fmt(x, spec=".3g"):
@@ -87,6 +105,8 @@ def collect(outdir: Path, write: bool = True) -> dict:
             row.update(phi_lo_normal=zlo, phi_hi_normal=zhi, C_lo_normal=czlo, C_hi_normal=czhi)
         row["cases"] = len(pts)
         row["wall_s"] = sum(p.get("wall_seconds", 0.0) for p in pts)
+        if kind == "triaxial":
+            row.update(_table1(row))
         rows.append(row)
     rows.sort(key=lambda r: (r.get("c", 0), r.get("mu_s", 0), r.get("beta", 0))
               + tuple(str(r.get(k, "")) for k in OPTIONAL_KEYS.get(kind, ())))
@@ -176,9 +196,14 @@ def _write_tables(outdir: Path, agg: dict) -> None:
     # an optional grid key (slip rule, solver setting, rate) that a sweep varies gives a row per
     # value, so the table names it
     base = [c for c in ("mu_s", "beta", "c") + OPTIONAL_KEYS.get(agg["kind"], ()) if c in cols]
-    inner_cols = [c for c in cols if "@" in c]
+    inner_cols = [c for c in cols if "@" in c and not c.startswith("table1_")]
     head = base + inner_cols + (["phi (deg)", "phi t90", "phi z90", "C (Pa)", "C t90", "C z90"]
                                 if "phi" in cols else [])
+    # the published calibration, for the sets Table 1 gives (blank for the others)
+    table1 = "table1_phi" in cols
+    if table1:
+        head += ["Table 1 set", "Table 1 phi (deg)", "Table 1 C (Pa)", "Table 1 E (Pa)",
+                 "Table 1 nu (100 kPa)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
 
     def interval(r, lo, hi, spec=".3g"):
@@ -190,14 +215,29 @@ def _write_tables(outdir: Path, agg: dict) -> None:
             cells += [_fmt(r.get("phi"), ".1f"), interval(r, "phi_lo", "phi_hi", ".1f"),
                       interval(r, "phi_lo_normal", "phi_hi_normal", ".1f"), _fmt(r.get("C")),
                       interval(r, "C_lo", "C_hi"), interval(r, "C_lo_normal", "C_hi_normal")]
+        if table1:
+            cells += _table1_cells(r)
         lines.append("| " + " | ".join(cells) + " |")
     unit = "E in Pa; nu dimensionless" if agg["kind"] == "triaxial" else "T_c in hours; @ bulk density in g/cc"
     lines.append("")
     lines.append(f"{agg['n_results']} of {agg['n_cases']} cases finished; {unit}. Intervals at "
                  "90%: t90 with Student's t (n - 2 degrees of freedom, n failure points per "
                  "fit), z90 with the normal quantile 1.645 (narrower; it describes the scatter "
-                 "of the fit, see rubble.analysis.strength).")
+                 "of the fit, see rubble.analysis.strength)." + (
+                     " Table 1: the published calibration (Zhang et al. 2018, ApJ 857:15), "
+                     "shown for the sets it is quoted for here (rubble.analysis.published)."
+                     if table1 else ""))
     (outdir / f"{agg['kind']}_table.md").write_text("\n".join(lines) + "\n")
+
+
+def _table1_cells(r: dict) -> List[str]:
+    if "table1_phi" not in r:
+        return ["-"] * 5
+    c = (f"{r['table1_C']:.3g} +- {r['table1_C_half']:.3g}" if "table1_C" in r else "-")
+    e = " / ".join(f"{r[f'table1_E@{p / 1e3:g}kPa']:.3g}" for p in PUBLISHED_PRESSURES)
+    return [str(r["table1_set"]), f"{r['table1_phi']:.1f} +- {r['table1_phi_half']:.1f}", c,
+            f"{e} (at {' / '.join(f'{p / 1e3:g}' for p in PUBLISHED_PRESSURES)} kPa)",
+            f"{r['table1_nu']:.3f}"]
 
 
 def _write_figures(outdir: Path, agg: dict) -> None:
@@ -224,6 +264,12 @@ def _write_figures(outdir: Path, agg: dict) -> None:
         err = [[r["phi"] - r["phi_lo"] for r in sel], [r["phi_hi"] - r["phi"] for r in sel]]
         label = ", ".join([f"mu_S = {key[0]:g}"] + [f"{k} {v}" for k, v in zip(opt, key[1:])])
         ax.errorbar(b, phi, yerr=err, marker="o", capsize=3, label=label)
+    # Table 1's values for the cohesionless sets it publishes (sets 1, 6, 12), once each
+    pub = {(r["beta"], r["table1_phi"], r["table1_phi_half"]) for r in fric if "table1_phi" in r}
+    if pub:
+        b, phi, half = zip(*sorted(pub))
+        ax.errorbar(b, phi, yerr=half, fmt="k*", ms=9, mfc="none", capsize=3,
+                    label="Zhang et al. (2018) Table 1")
     ax.set_xlabel("shape parameter beta")
     ax.set_ylabel("friction angle phi (deg)")
     ax.set_title(f"{agg['kind']}: friction angle, 90% CI")
@@ -239,7 +285,13 @@ def _write_figures(outdir: Path, agg: dict) -> None:
         cc = [r["c"] for r in coh]
         C = [r["C"] for r in coh]
         err = [[r["C"] - r["C_lo"] for r in coh], [r["C_hi"] - r["C"] for r in coh]]
-        ax.errorbar(cc, C, yerr=err, marker="s", capsize=3)
+        ax.errorbar(cc, C, yerr=err, marker="s", capsize=3, label="this sweep")
+        pub = {(r["c"], r["table1_C"], r["table1_C_half"]) for r in coh if "table1_C" in r}
+        if pub:
+            c1, C1, half = zip(*sorted(pub))
+            ax.errorbar(c1, C1, yerr=half, fmt="k*", ms=9, mfc="none", capsize=3,
+                        label="Zhang et al. (2018) Table 1")
+            ax.legend()
         ax.set_xlabel("interparticle cohesion c (Pa)")
         ax.set_ylabel("bulk cohesion C (Pa)")
         ax.set_title(f"{agg['kind']}: bulk cohesion, 90% CI")

@@ -180,7 +180,9 @@ def test_real_spinup_sweep_case_finds_critical_period(tmp_path):
     row = [ln for ln in (out / "spinup_cases.md").read_text().splitlines()
            if ln.startswith("| 0.5 ")][0].split("|")[1:-1]
     assert float(row[5]) == round(res["T_c_s"])
-    assert abs(float(row[10]) - friction_angle(res["sqrtJ2"] / res["I1"])) < 0.06
+    # the bisection's bracket: the longest creeping hold below T_c, then T_c itself
+    assert row[6].strip() == f"({max(creep):.0f}, {res['T_c_s']:.0f}]"
+    assert abs(float(row[11]) - friction_angle(res["sqrtJ2"] / res["I1"])) < 0.06
 
 
 def test_spinup_case_passes_the_gravity_solver_keys_to_the_deck(tmp_path, monkeypatch):

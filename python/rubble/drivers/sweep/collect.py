@@ -126,24 +126,33 @@ def _write_spinup_cases(outdir: Path, results: List[dict], n_cases: int) -> None
     Drucker-Prager line through the origin, docs/model.md eq. (18)), and the wall time."""
     from ...analysis.strength import friction_angle
 
-    head = ["mu_s", "beta", "c (Pa)", "rho_B (g/cc)", "T_c (h)", "T_c (s)", "holds",
-            "disruption (h)", "I1 (Pa)", "sqrt(J2) (Pa)", "phi of the point (deg)", "wall (s)",
-            "ranks"]
+    # optional grid keys that the sweep sets (rate, gravity solver) get a column each
+    opt = [k for k in OPTIONAL_KEYS["spinup"] if any(k in r["params"] for r in results)]
+    head = (["mu_s", "beta", "c (Pa)", "rho_B (g/cc)"] + opt
+            + ["T_c (h)", "T_c (s)", "bracket (s)", "holds", "disruption (h)", "I1 (Pa)",
+               "sqrt(J2) (Pa)", "phi of the point (deg)", "wall (s)", "ranks"])
     lines = ["| " + " | ".join(head) + " |", "|" + "---:|" * len(head)]
     for r in sorted(results, key=lambda r: (r["params"].get("c", 0), r["params"]["mu_s"],
-                                            r["params"]["beta"], r["params"]["rho_bulk"])):
+                                            r["params"]["beta"], r["params"]["rho_bulk"])
+                    + tuple(str(r["params"].get(k, "")) for k in opt)):
         p, res = r["params"], r["result"]
         i1, sj = res.get("I1"), res.get("sqrtJ2")
         phi = (friction_angle(sj / i1) if i1 and sj is not None and p.get("c", 0) == 0
                else None)
+        # the bisection's bracket: the longest creeping hold below T_c, and T_c (stable)
+        t_c = res.get("T_c_s")
+        below = [t for t, creeps in res.get("ladder", []) if creeps and t_c and t < t_c]
+        bracket = f"({max(below):.0f}, {t_c:.0f}]" if below else "-"
         cells = [_fmt(p["mu_s"]), _fmt(p["beta"]), _fmt(p.get("c", 0)),
-                 _fmt(p["rho_bulk"] / 1e3), _fmt(res.get("T_c"), ".3f"),
-                 _fmt(res.get("T_c_s"), ".0f"), str(len(res.get("ladder", []))),
+                 _fmt(p["rho_bulk"] / 1e3)] + [_fmt(p.get(k, "-")) for k in opt] + [
+                 _fmt(res.get("T_c"), ".3f"),
+                 _fmt(res.get("T_c_s"), ".0f"), bracket, str(len(res.get("ladder", []))),
                  _fmt(res.get("T_disruption_h"), ".3f"), _fmt(i1), _fmt(sj), _fmt(phi, ".1f"),
                  _fmt(r.get("wall_seconds"), ".0f"), str(r.get("nprocs", ""))]
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", f"{len(results)} of {n_cases} cases finished. T_c: the critical period found "
-              "by creep-stability holds restarted from the path; disruption: the period at which "
+              "by creep-stability holds restarted from the path; bracket: the longest hold below it that "
+              "crept, and T_c; disruption: the period at which "
               "alpha_1 fell to half its initial value on the path; I1, sqrt(J2): the failure RVE "
               "of the last stable hold (for c = 0 the RVE with the largest sqrt(J2)/I1); phi of "
               "the point: s = sqrt(J2)/I1 read as a Drucker-Prager slope through the origin."]

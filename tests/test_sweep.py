@@ -180,7 +180,8 @@ def test_real_spinup_sweep_case_finds_critical_period(tmp_path):
     row = [ln for ln in (out / "spinup_cases.md").read_text().splitlines()
            if ln.startswith("| 0.5 ")][0].split("|")[1:-1]
     assert float(row[5]) == round(res["T_c_s"])
-    # the bisection's bracket: the longest creeping hold below T_c, then T_c itself
+    # the bisection's final bracket, stored: the longest creeping hold below T_c, then T_c
+    assert res["bracket"] == [max(creep), res["T_c_s"]]
     assert row[6].strip() == f"({max(creep):.0f}, {res['T_c_s']:.0f}]"
     assert abs(float(row[11]) - friction_angle(res["sqrtJ2"] / res["I1"])) < 0.06
 
@@ -359,14 +360,51 @@ def test_collect_shows_table1_only_for_the_sets_it_publishes(tmp_path):
         sweep.write_json_atomic(sweep.result_path(tmp_path, case), dict(params=case, result=r))
     rows = {(r["mu_s"], r["c"]): r for r in sweep.collect(tmp_path)["rows"]}
     assert rows[(0.5, 0.0)]["table1_phi"] == 40.6 and rows[(0.5, 0.0)]["table1_set"] == 6
-    assert rows[(0.5, 0.0)]["table1_E@100kPa"] == TABLE1[6].E[1]
+    assert rows[(0.5, 0.0)]["table1_E_100kPa"] == TABLE1[6].E[1]
     assert rows[(0.5, 313.8e3)]["table1_C"] == 12.2e3
     assert "table1_phi" not in rows[(0.8, 0.0)]
     table = (tmp_path / "triaxial_table.md").read_text().splitlines()
     assert "| Table 1 phi (deg) |" in table[0]
     by_mu = {ln.split("|")[1].strip() + "/" + ln.split("|")[3].strip(): ln for ln in table[2:5]}
     assert "| 40.6 +- 0.5 |" in by_mu["0.5/0"] and "| 0.237 |" in by_mu["0.5/0"]
-    assert "| 41.8 +- 1.3 | 1.22e+04 +- 8.6e+03 |" in by_mu["0.5/3.14e+05"]
+    assert "| 105.2 / 121.9 / 137.1 |" in by_mu["0.5/0"]
+    assert "| 41.8 +- 1.3 | 12.2 +- 8.6 |" in by_mu["0.5/3.14e+05"]
     assert by_mu["0.8/0"].rstrip().endswith("| - | - | - | - | - |")
+    # every row has the header's columns
+    assert all(ln.count("|") == table[0].count("|") for ln in table[1:5])
+    # the published values are not taken for measured ones by a reader of the CSV's E@ columns
+    head = (tmp_path / "triaxial_table.csv").read_text().splitlines()[0].split(",")
+    assert [h for h in head if "E@" in h] == ["E@50kPa", "E@100kPa", "E@200kPa"]
     assert (tmp_path / "triaxial_phi.png").stat().st_size > 1000
     assert (tmp_path / "triaxial_cohesion.png").stat().st_size > 1000
+
+
+def test_spinup_cases_table_names_optional_keys_and_the_bracket(tmp_path):
+    """spinup_cases.md: a column per optional grid key the sweep sets (here the path's rate,
+    ordered as numbers: 0.03 < 0.1 < 0.3 < 3), '-' where a case left it to the preset, and the
+    bisection's final bracket (stored, or for an older result rebuilt from its ladder, or with
+    the path's disruption period as the lower end when no hold crept)."""
+    base = dict(mu_s=0.5, beta=0.5, c=0.0, rho_bulk=2400.0)
+    cases = [dict(base, rate=r) for r in (3, 0.3, 0.03, 0.1)] + [base]
+    res = [dict(T_c=2.3, T_c_s=8200.0, bracket=[8100.0, 8200.0], T_disruption_h=1.8),
+           dict(T_c=2.3, T_c_s=8210.0, ladder=[[9000.0, False], [8150.0, True], [8210.0, False]],
+                T_disruption_h=1.8),
+           dict(T_c=2.3, T_c_s=8220.0, ladder=[[9000.0, False], [8220.0, False]],
+                T_disruption_h=2.0),
+           dict(T_c=2.3, T_c_s=8230.0), dict(T_c=2.3, T_c_s=None)]
+    sweep.write_json_atomic(tmp_path / "sweep.json", dict(kind="spinup", runner=None,
+                                                          preset="low", cases=cases))
+    for c, r in zip(cases, res):
+        sweep.write_json_atomic(sweep.result_path(tmp_path, c), dict(params=c, result=r))
+    sweep.collect(tmp_path)
+    table = (tmp_path / "spinup_cases.md").read_text().splitlines()
+    head = [h.strip() for h in table[0].split("|")[1:-1]]
+    assert head[4] == "rate" and head[7] == "bracket (s)"
+    assert all(ln.count("|") == table[0].count("|") for ln in table[1:7])
+    rows = [[c.strip() for c in ln.split("|")[1:-1]] for ln in table[2:7]]
+    assert [r[4] for r in rows] == ["0.03", "0.1", "0.3", "3", "-"]
+    by_rate = {r[4]: r[7] for r in rows}
+    assert by_rate["3"] == "(8100, 8200]"          # stored by spinup_case
+    assert by_rate["0.3"] == "(8150, 8210]"        # from the ladder: the creeping hold below
+    assert by_rate["0.03"] == "(7200, 8220]"       # no hold crept: the disruption period
+    assert by_rate["0.1"] == "-" and by_rate["-"] == "-"

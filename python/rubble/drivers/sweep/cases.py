@@ -95,7 +95,8 @@ def spinup_case(params: dict, preset: str, workdir: Path, nprocs: int) -> dict:
     T_stable = S.longest_restart_period(Path(workdir) / "path")
     cp = CriticalPeriod(tol=tol, check_bracket=False).compute(creeps, T_d, T_stable)
     out = dict(T_c=cp.T_c / 3600.0, T_c_s=cp.T_c, T_disruption_h=T_d / 3600.0,
-               ladder=[list(x) for x in cp.ladder], body=body_preset)
+               bracket=[float(x) for x in cp.bracket], ladder=[list(x) for x in cp.ladder],
+               body=body_preset)
     stable = [T for T, c in holds.items() if not c]
     if stable:
         out.update(failure_point(Path(workdir) / "path" / f"hold_{min(stable):.1f}"))

@@ -48,12 +48,15 @@ def _table1(row: dict) -> dict:
     (rubble.analysis.published: sets 1, 6, 12 and 17 only); an empty dict otherwise."""
     if not all(k in row for k in ("mu_s", "beta", "c")):
         return {}
-    hit = lookup(float(row["mu_s"]), float(row["beta"]), float(row["c"]))
+    try:
+        hit = lookup(float(row["mu_s"]), float(row["beta"]), float(row["c"]))
+    except (TypeError, ValueError):   # a user runner's non-numeric parameters
+        return {}
     if hit is None:
         return {}
     k, s = hit
     out = dict(table1_set=k, table1_phi=s.phi, table1_phi_half=s.phi_half, table1_nu=s.nu)
-    out.update({f"table1_E@{p / 1e3:g}kPa": e for p, e in zip(PUBLISHED_PRESSURES, s.E)})
+    out.update({f"table1_E_{p / 1e3:g}kPa": e for p, e in zip(PUBLISHED_PRESSURES, s.E)})
     if s.C is not None:
         out.update(table1_C=s.C[0], table1_C_half=s.C[1])
     return out
@@ -109,7 +112,7 @@ def collect(outdir: Path, write: bool = True) -> dict:
             row.update(_table1(row))
         rows.append(row)
     rows.sort(key=lambda r: (r.get("c", 0), r.get("mu_s", 0), r.get("beta", 0))
-              + tuple(str(r.get(k, "")) for k in OPTIONAL_KEYS.get(kind, ())))
+              + tuple(_sort_value(r.get(k, "")) for k in OPTIONAL_KEYS.get(kind, ())))
     out = dict(kind=kind, rows=rows, n_results=len(results), n_cases=len(meta["cases"]),
                inner_values=inner_values)
     if write:
@@ -120,10 +123,35 @@ def collect(outdir: Path, write: bool = True) -> dict:
     return out
 
 
+def _bracket(res: dict) -> str:
+    """The bisection's final bracket (creeps, stable] in seconds: stored by spinup_case; for
+    older results, the longest hold below T_c that crept, or else the path's disruption period
+    (the path disrupted there, and the bisection starts from it without holding it)."""
+    if res.get("bracket"):
+        lo, hi = res["bracket"]
+        return f"({lo:.0f}, {hi:.0f}]"
+    t_c = res.get("T_c_s")
+    if not t_c:
+        return "-"
+    below = [t for t, creeps in res.get("ladder", []) if creeps and t < t_c]
+    if below:
+        return f"({max(below):.0f}, {t_c:.0f}]"
+    if res.get("T_disruption_h"):
+        return f"({3600.0 * res['T_disruption_h']:.0f}, {t_c:.0f}]"
+    return "-"
+
+
+def _sort_value(v) -> tuple:
+    """A sort key that orders numbers as numbers and puts words after them."""
+    return (0, v, "") if isinstance(v, (int, float)) else (1, 0, str(v))
+
+
 def _write_spinup_cases(outdir: Path, results: List[dict], n_cases: int) -> None:
     """One row per finished spin-up case (spinup_cases.md): T_c by holds, the disruption period
     of the path, the failure RVE's invariants and the friction angle of that single point (the
-    Drucker-Prager line through the origin, docs/model.md eq. (18)), and the wall time."""
+    Drucker-Prager line through the origin, docs/model.md eq. (18)), and the wall time; a column
+    for each optional grid key the sweep sets (rate, gravity solver; '-' where a case left it
+    to the preset or deck default) and the bisection's final bracket."""
     from ...analysis.strength import friction_angle
 
     # optional grid keys that the sweep sets (rate, gravity solver) get a column each
@@ -134,15 +162,12 @@ def _write_spinup_cases(outdir: Path, results: List[dict], n_cases: int) -> None
     lines = ["| " + " | ".join(head) + " |", "|" + "---:|" * len(head)]
     for r in sorted(results, key=lambda r: (r["params"].get("c", 0), r["params"]["mu_s"],
                                             r["params"]["beta"], r["params"]["rho_bulk"])
-                    + tuple(str(r["params"].get(k, "")) for k in opt)):
+                    + tuple(_sort_value(r["params"].get(k, "")) for k in opt)):
         p, res = r["params"], r["result"]
         i1, sj = res.get("I1"), res.get("sqrtJ2")
         phi = (friction_angle(sj / i1) if i1 and sj is not None and p.get("c", 0) == 0
                else None)
-        # the bisection's bracket: the longest creeping hold below T_c, and T_c (stable)
-        t_c = res.get("T_c_s")
-        below = [t for t, creeps in res.get("ladder", []) if creeps and t_c and t < t_c]
-        bracket = f"({max(below):.0f}, {t_c:.0f}]" if below else "-"
+        bracket = _bracket(res)
         cells = [_fmt(p["mu_s"]), _fmt(p["beta"]), _fmt(p.get("c", 0)),
                  _fmt(p["rho_bulk"] / 1e3)] + [_fmt(p.get(k, "-")) for k in opt] + [
                  _fmt(res.get("T_c"), ".3f"),
@@ -151,8 +176,10 @@ def _write_spinup_cases(outdir: Path, results: List[dict], n_cases: int) -> None
                  _fmt(r.get("wall_seconds"), ".0f"), str(r.get("nprocs", ""))]
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", f"{len(results)} of {n_cases} cases finished. T_c: the critical period found "
-              "by creep-stability holds restarted from the path; bracket: the longest hold below it that "
-              "crept, and T_c; disruption: the period at which "
+              "by creep-stability holds restarted from the path; bracket: the bisection's final bracket "
+              "(creeps, stable]; its lower end may be the path's disruption period, not a hold; "
+              "'-' under an optional key: the preset's or deck's default; disruption: the period "
+              "at which "
               "alpha_1 fell to half its initial value on the path; I1, sqrt(J2): the failure RVE "
               "of the last stable hold (for c = 0 the RVE with the largest sqrt(J2)/I1); phi of "
               "the point: s = sqrt(J2)/I1 read as a Drucker-Prager slope through the origin."]
@@ -205,14 +232,15 @@ def _write_tables(outdir: Path, agg: dict) -> None:
     # an optional grid key (slip rule, solver setting, rate) that a sweep varies gives a row per
     # value, so the table names it
     base = [c for c in ("mu_s", "beta", "c") + OPTIONAL_KEYS.get(agg["kind"], ()) if c in cols]
-    inner_cols = [c for c in cols if "@" in c and not c.startswith("table1_")]
+    inner_cols = [c for c in cols if "@" in c]
     head = base + inner_cols + (["phi (deg)", "phi t90", "phi z90", "C (Pa)", "C t90", "C z90"]
                                 if "phi" in cols else [])
     # the published calibration, for the sets Table 1 gives (blank for the others)
     table1 = "table1_phi" in cols
     if table1:
-        head += ["Table 1 set", "Table 1 phi (deg)", "Table 1 C (Pa)", "Table 1 E (Pa)",
-                 "Table 1 nu (100 kPa)"]
+        kpa = "/".join(f"{p / 1e3:g}" for p in PUBLISHED_PRESSURES)
+        head += ["Table 1 set", "Table 1 phi (deg)", "Table 1 C (kPa)",
+                 f"Table 1 E at {kpa} kPa (MPa)", "Table 1 nu (100 kPa)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
 
     def interval(r, lo, hi, spec=".3g"):
@@ -233,8 +261,9 @@ def _write_tables(outdir: Path, agg: dict) -> None:
                  "90%: t90 with Student's t (n - 2 degrees of freedom, n failure points per "
                  "fit), z90 with the normal quantile 1.645 (narrower; it describes the scatter "
                  "of the fit, see rubble.analysis.strength)." + (
-                     " Table 1: the published calibration (Zhang et al. 2018, ApJ 857:15), "
-                     "shown for the sets it is quoted for here (rubble.analysis.published)."
+                     " Table 1: the published calibration (Zhang et al. 2018, ApJ 857:15, measured "
+                     "on the study's ~14,000-particle specimen), shown for the sets it is quoted "
+                     "for here (rubble.analysis.published), whatever this sweep's preset."
                      if table1 else ""))
     (outdir / f"{agg['kind']}_table.md").write_text("\n".join(lines) + "\n")
 
@@ -242,10 +271,10 @@ def _write_tables(outdir: Path, agg: dict) -> None:
 def _table1_cells(r: dict) -> List[str]:
     if "table1_phi" not in r:
         return ["-"] * 5
-    c = (f"{r['table1_C']:.3g} +- {r['table1_C_half']:.3g}" if "table1_C" in r else "-")
-    e = " / ".join(f"{r[f'table1_E@{p / 1e3:g}kPa']:.3g}" for p in PUBLISHED_PRESSURES)
-    return [str(r["table1_set"]), f"{r['table1_phi']:.1f} +- {r['table1_phi_half']:.1f}", c,
-            f"{e} (at {' / '.join(f'{p / 1e3:g}' for p in PUBLISHED_PRESSURES)} kPa)",
+    c = (f"{r['table1_C'] / 1e3:.1f} +- {r['table1_C_half'] / 1e3:.1f}" if "table1_C" in r
+         else "-")
+    e = " / ".join(f"{r[f'table1_E_{p / 1e3:g}kPa'] / 1e6:.1f}" for p in PUBLISHED_PRESSURES)
+    return [str(r["table1_set"]), f"{r['table1_phi']:.1f} +- {r['table1_phi_half']:.1f}", c, e,
             f"{r['table1_nu']:.3f}"]
 
 
@@ -258,7 +287,7 @@ def _write_figures(outdir: Path, agg: dict) -> None:
     rows = [r for r in agg["rows"] if r.get("phi") is not None]
     if not rows:
         return
-    fig = Figure(figsize=(5, 3.6))
+    fig = Figure(figsize=(6.4, 4.4))
     ax = fig.subplots()
     fric = [r for r in rows if r.get("c", 0) == 0]
     opt = [k for k in OPTIONAL_KEYS.get(agg["kind"], ()) if any(k in r for r in fric)]
@@ -274,16 +303,21 @@ def _write_figures(outdir: Path, agg: dict) -> None:
         label = ", ".join([f"mu_S = {key[0]:g}"] + [f"{k} {v}" for k, v in zip(opt, key[1:])])
         ax.errorbar(b, phi, yerr=err, marker="o", capsize=3, label=label)
     # Table 1's values for the cohesionless sets it publishes (sets 1, 6, 12), once each
-    pub = {(r["beta"], r["table1_phi"], r["table1_phi_half"]) for r in fric if "table1_phi" in r}
+    pub = {(r["beta"], r["table1_phi"], r["table1_phi_half"], r["table1_set"], r["mu_s"])
+           for r in fric if "table1_phi" in r}
     if pub:
-        b, phi, half = zip(*sorted(pub))
+        b, phi, half, sets, mus = zip(*sorted(pub))
         ax.errorbar(b, phi, yerr=half, fmt="k*", ms=9, mfc="none", capsize=3,
                     label="Zhang et al. (2018) Table 1")
+        for x, y, k, m in zip(b, phi, sets, mus):
+            ax.annotate(f"set {k} (mu_S = {m:g})", (x, y), textcoords="offset points",
+                        xytext=(0, -14), ha="center", fontsize=7)
+        ax.margins(x=0.2, y=0.1)
     ax.set_xlabel("shape parameter beta")
     ax.set_ylabel("friction angle phi (deg)")
     ax.set_title(f"{agg['kind']}: friction angle, 90% CI")
     if fric:
-        ax.legend()
+        ax.legend(fontsize=7, loc="best", framealpha=0.7)
     fig.tight_layout()
     fig.savefig(outdir / f"{agg['kind']}_phi.png", dpi=130)
 

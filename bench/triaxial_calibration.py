@@ -14,6 +14,7 @@ at every pressure, nu within 0.03, C within the published interval.
     python bench/triaxial_calibration.py --preset paper --rate 0.05 -np 2  # hours
     python bench/triaxial_calibration.py --preset paper --rate 0.05 --slip reset --mu-prep 0.15
     python bench/triaxial_calibration.py --quick                          # tiny, set 6 only
+    python bench/triaxial_calibration.py --rows docs/results/paper_triaxial_mu_prep/rows.jsonl
 
 Nothing is asserted: the figures are what a calibration is judged on (docs/calibration.md).
 """
@@ -33,11 +34,10 @@ from rubble.drivers import triaxial as T
 PUBLISHED = TABLE1
 
 
-def score(set_no: int, fit, runs) -> dict:
-    """The measured calibration of one set against Table 1 and the targets it must meet."""
+def score(set_no: int, fit, e, nu) -> dict:
+    """The measured calibration of one set (the Drucker-Prager fit, E at PRESSURES, nu at
+    100 kPa) against Table 1 and the targets it must meet."""
     mu, beta, c, phi, dphi, cpub, e_pub, nu_pub = PUBLISHED[set_no]
-    e = [r.test.E for r in runs]
-    nu = runs[PRESSURES.index(100e3)].test.nu
     out = dict(set=set_no, phi=fit.phi, phi_t=fit.phi_ci, phi_z=fit.phi_ci_normal, C=fit.C,
                C_t=fit.C_ci, E=e, nu=nu, dphi=fit.phi - phi, dE=[m / p - 1.0 for m, p in zip(e, e_pub)], dnu=nu - nu_pub)
     ok = abs(out["dphi"]) <= 1.0 and all(abs(d) <= 0.15 for d in out["dE"])
@@ -65,6 +65,33 @@ HEADER = ("| set | mu_S, beta, c (kPa) | slip | phi (deg) [t90] [z90] | Table 1 
           "|---|---|---|---|---|---|---|---|---|---|---|---|")
 
 
+def from_rows(path: Path) -> tuple:
+    """Score stored runs instead of running: a JSON-lines file with one triaxial test a line
+    (mu, beta, c, sigma3, slip, I1, sqrtJ2, E, nu; optional kn_factor), as kept in
+    docs/results/. Returns the table's lines and the scores."""
+    import json
+
+    from rubble.analysis.published import lookup
+    from rubble.analysis.strength import DruckerPragerFit
+
+    groups: dict = {}
+    for ln in Path(path).read_text().splitlines():
+        if ln.strip():
+            r = json.loads(ln)
+            key = (r["mu"], r["beta"], r["c"], r["slip"], r.get("kn_factor", 1.0))
+            groups.setdefault(key, {})[r["sigma3"]] = r
+    lines, scores = [HEADER], []
+    for (mu, beta, c, slip, f), runs in sorted(groups.items(), key=lambda kv: kv[0][4]):
+        hit = lookup(mu, beta, c)
+        if hit is None or set(runs) != set(PRESSURES):
+            continue
+        pts = [runs[p] for p in PRESSURES]
+        fit = DruckerPragerFit(0.90).compute([r["I1"] for r in pts], [r["sqrtJ2"] for r in pts])
+        scores.append(score(hit[0], fit, [r["E"] for r in pts], runs[100e3]["nu"]))
+        lines.append(row(slip if f == 1.0 else f"{slip}, k_N x{f:g}", scores[-1]))
+    return lines, scores
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -80,10 +107,19 @@ def main() -> int:
     ap.add_argument("-np", type=int, default=2)
     ap.add_argument("--outdir", default=None, help="specimen and runs (prepared if missing)")
     ap.add_argument("--md", default=None, help="also write the table (Markdown) here")
+    ap.add_argument("--rows", default=None,
+                    help="score stored runs (JSON lines, e.g. docs/results/*/rows.jsonl) "
+                         "instead of running")
     ap.add_argument("--mu-prep", type=float, default=0.0,
                     help="contact friction during the compaction when the specimen is prepared "
                          "here (0: the production preparation; docs/calibration.md)")
     a = ap.parse_args()
+    if a.rows:
+        lines, scores = from_rows(Path(a.rows))
+        print("\n".join(lines))
+        if a.md:
+            Path(a.md).write_text("\n".join(lines) + "\n")
+        return 0 if scores else 1
     preset = a.preset or ("tiny" if a.quick else "small")
     sets = a.sets or ([6] if a.quick else sorted(PUBLISHED))
     out = Path(a.outdir or tempfile.mkdtemp(prefix="triax-cal-"))
@@ -101,7 +137,8 @@ def main() -> int:
             fit, runs = T.strength(spec, mu, beta, c, pressures=PRESSURES, rate=a.rate,
                                    strain_max=a.strain_max, nprocs=a.np,
                                    extra=dict(slip=slip, overlap_stop=a.overlap_stop))
-            scores.append(score(k, fit, runs))
+            scores.append(score(k, fit, [r.test.E for r in runs],
+                                runs[PRESSURES.index(100e3)].test.nu))
             lines.append(row(slip, scores[-1]))
             print(lines[-1], flush=True)
     note = (f"\n{preset} specimen ({spec.name}), {a.rate:g}/s, strain to {a.strain_max:g}, "

@@ -39,3 +39,37 @@ def test_error_vs_runtime_quick(tmp_path):
     skin = [r for r in rows if r["knob"] == "skin" and r["mode"] == "check"]
     assert all(r["lost_contacts"] == 0 for r in skin)  # the rebuild check never loses one
     assert (out / "dt.png").exists() and (out / "error_vs_runtime.md").exists()
+
+
+def test_calibration_bench_scores_stored_rows_against_table1(tmp_path):
+    """bench/triaxial_calibration.py --rows: stored runs on a known Drucker-Prager line are
+    fitted and scored against Table 1. Set 6 exactly on its published line, E and nu meets the
+    targets; set 1 two degrees above its phi does not; a set Table 1 does not give is left out."""
+    import json
+    import math
+
+    import pytest
+
+    from rubble.analysis.published import TABLE1
+    from rubble.theory import dp_slope
+
+    rows = []
+    for set_no, phi, mu in ((6, 40.6, 0.5), (1, 32.3, 0.3), (None, 45.0, 0.8)):
+        pub = TABLE1[set_no] if set_no else TABLE1[6]
+        for s3, e in zip((50e3, 100e3, 200e3), pub.E):
+            sp = math.sin(math.radians(phi))
+            q = 2 * s3 * sp / (1 - sp)              # Mohr-Coulomb, c = 0
+            i1, sj = 3 * s3 + q, q / math.sqrt(3.0)
+            assert sj / i1 == pytest.approx(dp_slope(phi))
+            rows.append(dict(mu=mu, beta=mu if set_no else 0.5, c=0.0, sigma3=s3, slip="reset",
+                             I1=i1, sqrtJ2=sj, E=e, nu=pub.nu))
+    path = tmp_path / "rows.jsonl"
+    path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    proc = subprocess.run([sys.executable, str(REPO / "bench" / "triaxial_calibration.py"),
+                           "--rows", str(path)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-2000:]
+    table = [ln for ln in proc.stdout.splitlines() if ln.startswith("| ") and not ln.startswith("| set ")]
+    by_set = {ln.split("|")[1].strip(): ln for ln in table}
+    assert set(by_set) == {"6", "1"}
+    assert "| 40.6 [" in by_set["6"] and by_set["6"].rstrip().endswith("| yes |")
+    assert "| 32.3 [" in by_set["1"] and by_set["1"].rstrip().endswith("| no |")

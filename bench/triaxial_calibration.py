@@ -80,16 +80,18 @@ def from_rows(path: Path) -> tuple:
             r = json.loads(ln)
             key = (r["mu"], r["beta"], r["c"], r["slip"], r.get("kn_factor", 1.0))
             groups.setdefault(key, {})[r["sigma3"]] = r
-    lines, scores = [HEADER], []
-    for (mu, beta, c, slip, f), runs in sorted(groups.items(), key=lambda kv: kv[0][4]):
+    done = []
+    for (mu, beta, c, slip, f), runs in groups.items():
         hit = lookup(mu, beta, c)
         if hit is None or set(runs) != set(PRESSURES):
             continue
         pts = [runs[p] for p in PRESSURES]
         fit = DruckerPragerFit(0.90).compute([r["I1"] for r in pts], [r["sqrtJ2"] for r in pts])
-        scores.append(score(hit[0], fit, [r["E"] for r in pts], runs[100e3]["nu"]))
-        lines.append(row(slip if f == 1.0 else f"{slip}, k_N x{f:g}", scores[-1]))
-    return lines, scores
+        done.append((slip, f, score(hit[0], fit, [r["E"] for r in pts], runs[100e3]["nu"])))
+    done.sort(key=lambda d: (d[0], d[1], d[2]["set"]))     # by rule, stiffness, then set
+    lines = [HEADER] + [row(slip if f == 1.0 else f"{slip}, k_N x{f:g}", sc)
+                        for slip, f, sc in done]
+    return lines, [sc for _, _, sc in done]
 
 
 def main() -> int:

@@ -30,14 +30,10 @@ from pathlib import Path
 from rubble.analysis.published import PRESSURES, TABLE1
 from rubble.drivers import triaxial as T
 
-# Table 1's four sets (set -> mu_S, beta, c, phi, its 90% half-width, C, E at PRESSURES, nu)
-PUBLISHED = TABLE1
-
-
 def score(set_no: int, fit, e, nu) -> dict:
     """The measured calibration of one set (the Drucker-Prager fit, E at PRESSURES, nu at
     100 kPa) against Table 1 and the targets it must meet."""
-    mu, beta, c, phi, dphi, cpub, e_pub, nu_pub = PUBLISHED[set_no]
+    mu, beta, c, phi, dphi, cpub, e_pub, nu_pub = TABLE1[set_no]
     out = dict(set=set_no, phi=fit.phi, phi_t=fit.phi_ci, phi_z=fit.phi_ci_normal, C=fit.C,
                C_t=fit.C_ci, E=e, nu=nu, dphi=fit.phi - phi, dE=[m / p - 1.0 for m, p in zip(e, e_pub)], dnu=nu - nu_pub)
     ok = abs(out["dphi"]) <= 1.0 and all(abs(d) <= 0.15 for d in out["dE"])
@@ -49,7 +45,7 @@ def score(set_no: int, fit, e, nu) -> dict:
 
 
 def row(slip: str, s: dict) -> str:
-    mu, beta, c, phi, dphi, cpub, e_pub, nu_pub = PUBLISHED[s["set"]]
+    mu, beta, c, phi, dphi, cpub, e_pub, nu_pub = TABLE1[s["set"]]
     pub_c = f"{cpub[0] / 1e3:.1f} +- {cpub[1] / 1e3:.1f}" if cpub else "-"
     es = " / ".join(f"{v / 1e6:.0f}" for v in s["E"])
     eps = " / ".join(f"{v / 1e6:.0f}" for v in e_pub)
@@ -99,7 +95,7 @@ def main() -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="tiny specimen, set 6, one slip rule")
     ap.add_argument("--preset", default=None, help="specimen preset (default small)")
-    ap.add_argument("--sets", type=int, nargs="+", default=None, choices=sorted(PUBLISHED))
+    ap.add_argument("--sets", type=int, nargs="+", default=None, choices=sorted(TABLE1))
     ap.add_argument("--slip", nargs="+", default=["truncate"], choices=["truncate", "reset"])
     ap.add_argument("--rate", type=float, default=0.1, help="axial strain rate (1/s)")
     ap.add_argument("--strain-max", type=float, default=0.06)
@@ -123,7 +119,7 @@ def main() -> int:
             Path(a.md).write_text("\n".join(lines) + "\n")
         return 0 if scores else 1
     preset = a.preset or ("tiny" if a.quick else "small")
-    sets = a.sets or ([6] if a.quick else sorted(PUBLISHED))
+    sets = a.sets or ([6] if a.quick else sorted(TABLE1))
     out = Path(a.outdir or tempfile.mkdtemp(prefix="triax-cal-"))
     t0 = time.time()
     spec = out / f"specimen_{preset}.in"
@@ -135,7 +131,7 @@ def main() -> int:
     print(HEADER, flush=True)
     for slip in a.slip:
         for k in sets:
-            mu, beta, c = PUBLISHED[k][:3]
+            mu, beta, c = TABLE1[k][:3]
             fit, runs = T.strength(spec, mu, beta, c, pressures=PRESSURES, rate=a.rate,
                                    strain_max=a.strain_max, nprocs=a.np,
                                    extra=dict(slip=slip, overlap_stop=a.overlap_stop))

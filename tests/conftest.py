@@ -6,6 +6,7 @@ or independent reference.
 
 from __future__ import annotations
 
+import math
 import textwrap
 from types import SimpleNamespace
 from pathlib import Path
@@ -48,6 +49,15 @@ def lammps_error(proc) -> str:
         if "ERROR" in line:
             return line
     return ""
+
+
+def cohesionless_failure(sigma3: float, phi_deg: float) -> tuple:
+    """(I1, sqrt(J2)) at failure of a drained compression test (sigma_2 = sigma_3) on the
+    cohesionless Mohr-Coulomb line of angle phi, in closed form: the deviator
+    q = 2 sigma_3 sin(phi) / (1 - sin(phi)), I1 = 3 sigma_3 + q, sqrt(J2) = q / sqrt(3)."""
+    sp = math.sin(math.radians(phi_deg))
+    q = 2 * sigma3 * sp / (1 - sp)
+    return 3 * sigma3 + q, q / math.sqrt(3.0)
 
 
 # ----------------------------------------------------------------------------- test layers

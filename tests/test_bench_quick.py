@@ -6,7 +6,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
-from conftest import REPO
+from conftest import REPO, cohesionless_failure
 
 
 def test_stability_matrix_quick(tmp_path):
@@ -46,7 +46,6 @@ def test_calibration_bench_scores_stored_rows_against_table1(tmp_path):
     fitted and scored against Table 1. Set 6 exactly on its published line, E and nu meets the
     targets; set 1 two degrees above its phi does not; a set Table 1 does not give is left out."""
     import json
-    import math
 
     import pytest
 
@@ -57,9 +56,7 @@ def test_calibration_bench_scores_stored_rows_against_table1(tmp_path):
     for set_no, phi, mu in ((6, 40.6, 0.5), (1, 32.3, 0.3), (None, 45.0, 0.8)):
         pub = TABLE1[set_no] if set_no else TABLE1[6]
         for s3, e in zip((50e3, 100e3, 200e3), pub.E):
-            sp = math.sin(math.radians(phi))
-            q = 2 * s3 * sp / (1 - sp)              # Mohr-Coulomb, c = 0
-            i1, sj = 3 * s3 + q, q / math.sqrt(3.0)
+            i1, sj = cohesionless_failure(s3, phi)
             assert sj / i1 == pytest.approx(dp_slope(phi))
             rows.append(dict(mu=mu, beta=mu if set_no else 0.5, c=0.0, sigma3=s3, slip="reset",
                              I1=i1, sqrtJ2=sj, E=e, nu=pub.nu))

@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from conftest import cohesionless_failure
 
 from rubble.drivers import sweep
 
@@ -296,12 +296,9 @@ def test_theory_figure_draws_the_limit_for_the_body_the_sweep_ran_on(tmp_path):
     cases = [dict(mu_s=0.5, beta=0.5, c=0.0, sigma3=s) for s in (5e4, 1e5, 2e5)]
     sweep.write_json_atomic(tri / "sweep.json", dict(kind="triaxial", runner=None, preset="test",
                                                      cases=cases))
-    sp = math.sin(math.radians(40.0))
     for c in cases:
         # failure points on the cohesionless line of phi = 40 deg (q from Mohr-Coulomb)
-        s3 = c["sigma3"]
-        q = 2 * s3 * sp / (1 - sp)
-        i1, sj = 3 * s3 + q, q / math.sqrt(3.0)
+        i1, sj = cohesionless_failure(c["sigma3"], 40.0)
         assert sj / i1 == pytest.approx(theory.dp_slope(40.0))
         sweep.write_json_atomic(sweep.result_path(tri, c),
                                 dict(params=c, result=dict(I1=i1, sqrtJ2=sj, E=1e8, nu=0.25)))
@@ -320,12 +317,10 @@ def test_collect_keeps_the_rows_of_an_optional_key_apart(tmp_path):
     the table, each fitted through its own three points (known lines of 30 and 40 degrees)."""
     cases, results = [], []
     for slip, phi in (("truncate", 40.0), ("reset", 30.0)):
-        sp = math.sin(math.radians(phi))
         for s3 in (5e4, 1e5, 2e5):
-            c = dict(mu_s=0.5, beta=0.5, c=0.0, sigma3=s3, slip=slip)
-            q = 2 * s3 * sp / (1 - sp)
-            cases.append(c)
-            results.append(dict(I1=3 * s3 + q, sqrtJ2=q / math.sqrt(3.0), E=1e8, nu=0.25))
+            cases.append(dict(mu_s=0.5, beta=0.5, c=0.0, sigma3=s3, slip=slip))
+            i1, sj = cohesionless_failure(s3, phi)
+            results.append(dict(I1=i1, sqrtJ2=sj, E=1e8, nu=0.25))
     sweep.write_json_atomic(tmp_path / "sweep.json", dict(kind="triaxial", runner=None,
                                                           preset="test", cases=cases))
     for c, r in zip(cases, results):
@@ -348,12 +343,10 @@ def test_collect_shows_table1_only_for_the_sets_it_publishes(tmp_path):
     assert lookup(0.8, 0.5, 0.0) is None and lookup(0.5, 0.5, 1e5) is None
     cases, results = [], []
     for mu, c in ((0.5, 0.0), (0.8, 0.0), (0.5, 313.8e3)):
-        sp = math.sin(math.radians(40.0))
         for s3 in (5e4, 1e5, 2e5):
-            case = dict(mu_s=mu, beta=0.5, c=c, sigma3=s3)
-            q = 2 * s3 * sp / (1 - sp)
-            cases.append(case)
-            results.append(dict(I1=3 * s3 + q + c, sqrtJ2=q / math.sqrt(3.0), E=1e8, nu=0.25))
+            cases.append(dict(mu_s=mu, beta=0.5, c=c, sigma3=s3))
+            i1, sj = cohesionless_failure(s3, 40.0)
+            results.append(dict(I1=i1 + c, sqrtJ2=sj, E=1e8, nu=0.25))
     sweep.write_json_atomic(tmp_path / "sweep.json", dict(kind="triaxial", runner=None,
                                                           preset="test", cases=cases))
     for case, r in zip(cases, results):

@@ -9,6 +9,7 @@ import math
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -643,5 +644,11 @@ def test_publish_copies_the_record_with_compact_curves_and_collects_it(tmp_path)
     assert np.sum(back["step"] < 12000) == 1200
     assert np.sum(back["step"] >= 12000) <= PUBLISHED_CURVE_ROWS + 1
     assert back["step"][-1] == step[-1]
+    # publishing the same cases again gives the same bytes (no time stamp in the gzip header),
+    # so a record re-published with one new case changes only in that case and the tables
+    first = (sweep.result_path(dest, cases[0]).parent / "curve.csv.gz").read_bytes()
+    time.sleep(1.1)
+    sweep.publish(src, dest)
+    assert (sweep.result_path(dest, cases[0]).parent / "curve.csv.gz").read_bytes() == first
     assert (dest / "triaxial_table.md").read_text() == (sweep.collect(src) and
                                                        (src / "triaxial_table.md").read_text())

@@ -158,6 +158,7 @@ def publish(outdir: Path, dest: Path) -> dict:
     shape from its report). Returns :func:`collect` of ``dest``.
     """
     import gzip
+    import io
     import shutil
 
     from ..triaxial import DENSE_EVERY, read_curve
@@ -183,7 +184,10 @@ def publish(outdir: Path, dest: Path) -> dict:
             keep[-1] = True
             cols = [c for c in PUBLISHED_CURVE_COLUMNS if c in th]
             data = np.column_stack([th[c][keep] for c in cols])
-            with gzip.open(out.parent / name, "wt") as fh:
+            # mtime 0 and no file name in the header: the same case publishes to the same bytes
+            with open(out.parent / name, "wb") as raw, \
+                    gzip.GzipFile(fileobj=raw, mode="wb", filename="", mtime=0) as gz, \
+                    io.TextIOWrapper(gz) as fh:
                 fh.write(",".join(cols) + "\n")
                 np.savetxt(fh, data, delimiter=",", fmt="%.8g")
     for sub in ("bodies", "specimens"):

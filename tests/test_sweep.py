@@ -285,6 +285,16 @@ def test_a_killed_spinup_case_resumes_to_the_same_critical_period(tmp_path):
     got = json.loads(next(out.glob("cases/*/result.json")).read_text())["result"]
     for k in ("T_c_s", "bracket", "ladder", "T_disruption_h", "I1", "sqrtJ2"):
         assert got[k] == want[k], k
+    # the case's wall time counts every attempt's pieces: the path's (each piece's, recorded in
+    # segments.json) and every hold's, not only what the last call ran
+    man = json.loads((path / "segments.json").read_text())
+    walls = [p["wall_s"] for p in man["pieces"]] + [man["final_wall_s"]]
+    assert all(w > 0 for w in walls)
+    assert got["path_wall_s"] == pytest.approx(sum(walls), rel=1e-12)
+    holds = [json.loads(h.read_text())["wall_s"] for h in path.glob("hold_*/hold.json")]
+    assert got["holds_wall_s"] == pytest.approx(sum(holds), rel=1e-12) and min(holds) > 0
+    rec = json.loads(next(out.glob("cases/*/result.json")).read_text())
+    assert rec["wall_seconds"] == pytest.approx(got["path_wall_s"] + got["holds_wall_s"])
 
 
 @pytest.mark.unit

@@ -138,7 +138,8 @@ def run_segments(rundir: Path, variables: Mapping[str, object], nprocs: int = 1,
     file, and the sizes of the combined files). Called again after a kill, it truncates the
     combined files to the last recorded piece and reruns from its restart file: a piece always
     starts from the same file with the same commands, so a resumed run computes the very same
-    steps as an uninterrupted one. Returns the wall time of the pieces run now (s).
+    steps as an uninterrupted one. Each piece's wall time is recorded with it; returns the
+    wall time of all the pieces of the run, over every call that ran some of them (s).
     """
     rundir = Path(rundir)
     rundir.mkdir(parents=True, exist_ok=True)
@@ -161,7 +162,6 @@ def run_segments(rundir: Path, variables: Mapping[str, object], nprocs: int = 1,
                 fh.truncate(sizes[name])
         else:
             f.unlink(missing_ok=True)
-    wall = 0.0
     while not man["finished"]:
         pv = dict(v, segment=int(segment), atoms_dump=PIECE_FILES["atoms.dump"],
                   contacts_dump=PIECE_FILES["contacts.dump"])
@@ -173,7 +173,7 @@ def run_segments(rundir: Path, variables: Mapping[str, object], nprocs: int = 1,
         t0 = time.time()
         run_deck(deck_path(), pv, nprocs=nprocs, cwd=rundir, log=PIECE_FILES["log.lammps"],
                  screen=screen)
-        wall += time.time() - t0
+        wall = time.time() - t0
         text = (rundir / PIECE_FILES["log.lammps"]).read_text()
         ends = re.findall(r"^spinup: segment ends at step (\d+)", text, re.M)
         finished = re.search(r"^spinup: done at step", text, re.M) is not None
@@ -187,14 +187,17 @@ def run_segments(rundir: Path, variables: Mapping[str, object], nprocs: int = 1,
         if finished:
             man["finished"] = True
             man["final_sizes"] = sizes
+            man["final_wall_s"] = wall
         else:
             end = int(ends[-1])
-            pieces.append(dict(end_step=end, restart=f"restart/seg.{end}.rst", sizes=sizes))
+            pieces.append(dict(end_step=end, restart=f"restart/seg.{end}.rst", sizes=sizes,
+                               wall_s=wall))
             # the piece before the previous one is no longer needed to resume
             if len(pieces) > 2:
                 (rundir / pieces[-3]["restart"]).unlink(missing_ok=True)
         write_json_atomic(man_path, man)
-    return wall
+    # (pieces recorded before the wall times were kept count as 0)
+    return sum(p.get("wall_s", 0.0) for p in pieces) + man.get("final_wall_s", 0.0)
 
 
 def failure_figures(rundir: Path, s: Optional[dict] = None) -> List[Path]:
@@ -331,7 +334,7 @@ def hold(rundir: Path, T_hold: float, hold_time: float, nprocs: int = 1,
             return bool(rec["creeps"])
     log(f"[critical] hold at T = {T_hold:.1f} s from step {step} (T = {T_k:.1f} s) for "
         f"{hold_time:.0f} s")
-    run_segments(hdir, v, nprocs=nprocs, segment=segment, log=log)
+    wall = run_segments(hdir, v, nprocs=nprocs, segment=segment, log=log)
     h = read_path(hdir)
     if (h["released"] > 0.5).any():
         result = True
@@ -340,5 +343,5 @@ def hold(rundir: Path, T_hold: float, hold_time: float, nprocs: int = 1,
         sel = h["t"] >= t_begin
         result = creeps(h["t"][sel], {"alpha1": h["alpha1"][sel]}, rtol=rtol, window=0.5)
     write_json_atomic(verdict, dict(key, creeps=bool(result), T_hold=T_hold, T_from=T_k,
-                                    step_from=step))
+                                    step_from=step, wall_s=wall))
     return result

@@ -5,6 +5,7 @@ a JSON-able dict."""
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
@@ -164,6 +165,12 @@ def spinup_case(params: dict, preset: str, workdir: Path, nprocs: int) -> dict:
     out = dict(T_c=cp.T_c / 3600.0, T_c_s=cp.T_c, T_disruption_h=T_d / 3600.0,
                bracket=[float(x) for x in cp.bracket], ladder=[list(x) for x in cp.ladder],
                body=sp.body, body_seed=seed, path_wall_s=path.get("wall_time_s"))
+    # the case's cost over every session that ran a piece of it (a resumed case's own call is
+    # only the part run last): the path's pieces and each hold's (hold.json)
+    hold_walls = [json.loads((pdir / f"hold_{T:.1f}" / "hold.json").read_text()).get("wall_s", 0.0)
+                  for T in holds]
+    out.update(holds_wall_s=float(sum(hold_walls)),
+               wall_total_s=float((path.get("wall_time_s") or 0.0) + sum(hold_walls)))
     out.update(body_density(rep, float(params.get("rho_p", 0.0)) or
                             float(params["rho_bulk"]) / rep["eta_B"]))
     out.update(disruption_outcome(pdir))

@@ -80,8 +80,10 @@ def run_case(runner: str, params: dict, preset: str, outdir: Path, nprocs: int) 
     work.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
     res = resolve_runner(runner)(dict(params), preset, work, nprocs)
-    out = dict(params=params, preset=preset, result=res, wall_seconds=time.time() - t0,
-               nprocs=nprocs)
+    # a case resumed after a kill reports the wall time of all its parts when it knows it
+    wall = res.get("wall_total_s") if isinstance(res, dict) else None
+    out = dict(params=params, preset=preset, result=res, nprocs=nprocs,
+               wall_seconds=float(wall) if wall else time.time() - t0)
     write_json_atomic(rp, out)
     # the error of an earlier attempt no longer describes this case
     (work / "error.txt").unlink(missing_ok=True)

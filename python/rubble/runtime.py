@@ -162,7 +162,14 @@ def lmp_command(nprocs: int = 1) -> list:
         if not found:
             raise FileNotFoundError("no mpirun found: install the mpich wheel (make venv)")
         mpirun = Path(found)
-    return [str(mpirun), "-np", str(nprocs), str(exe)]
+    cmd = [str(mpirun), "-np", str(nprocs)]
+    if nprocs > (os.cpu_count() or 1) and "MPIR_CVAR_CH4_PROGRESS_THROTTLE" not in os.environ:
+        # more ranks than cores (a test of many ranks on a laptop): a rank that waits for a
+        # message yields its core after a few empty polls instead of spinning, so the rank it
+        # waits for can run (MPICH ch4; measured on a 2-core machine with two other jobs: 3 ranks
+        # of the tiny spin-up body 257 s -> 148 s for 2,000 steps; docs/accuracy.md)
+        cmd += ["-genv", "MPIR_CVAR_CH4_PROGRESS_THROTTLE", "1"]
+    return cmd + [str(exe)]
 
 
 class LammpsError(RuntimeError):

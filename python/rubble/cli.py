@@ -440,7 +440,7 @@ def cmd_sweep_theory(args) -> int:
 
 
 def add_sweep(sub) -> None:
-    from .drivers.sweep.grid import PRESETS
+    from .drivers.sweep.cases import PRESETS
 
     p = sub.add_parser("sweep", help="parameter sweeps (local or SLURM) and their tables",
                        epilog=SWEEP_EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)

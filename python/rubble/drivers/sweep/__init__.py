@@ -34,10 +34,10 @@ and returning a JSON-able dict):
 from __future__ import annotations
 
 
-from .cases import SPINUP_PRESETS, TRIAXIAL_PRESETS, failure_point, spinup_case, triaxial_case
+from .cases import PRESETS, SPINUP_PRESETS, TRIAXIAL_PRESETS, failure_point, spinup_case, triaxial_case
 from .collect import (body_semi_axes, collect, compare, finished_results, publish,
                       theory_figure)
-from .grid import (OPTIONAL_KEYS, PRESETS, REQUIRED_KEYS, SLIP_RULES, SPINUP_DENSITIES,
+from .grid import (OPTIONAL_KEYS, REQUIRED_KEYS, SLIP_RULES, SPINUP_DENSITIES,
                    SPINUP_SOLVER_KEYS, TRIAXIAL_DECK_KEYS,
                    TRIAXIAL_PRESSURES, case_id, load_grid, spec_cases, spinup_parameter_sets,
                    triaxial_parameter_sets, validate_cases)

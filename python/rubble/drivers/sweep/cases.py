@@ -15,7 +15,7 @@ import numpy as np
 from ...bodies import density_report
 from .grid import SPINUP_SOLVER_KEYS, TRIAXIAL_DECK_KEYS, case_id
 
-__all__ = ["TriaxialSweepPreset", "SpinupSweepPreset", "TRIAXIAL_PRESETS", "SPINUP_PRESETS", "triaxial_case", "spinup_case",
+__all__ = ["TriaxialSweepPreset", "SpinupSweepPreset", "TRIAXIAL_PRESETS", "SPINUP_PRESETS", "PRESETS", "triaxial_case", "spinup_case",
            "failure_point"]
 
 
@@ -81,6 +81,10 @@ SPINUP_PRESETS = {
     "paper": SpinupSweepPreset("paper", 0.01, 60.0, 8000.0, segment=200_000,
                                restart_every=50_000, dump_every=100_000),
 }
+# the sweep's resolution presets: one name per row of both tables
+PRESETS = tuple(TRIAXIAL_PRESETS)
+if set(PRESETS) != set(SPINUP_PRESETS):
+    raise ImportError("the triaxial and spin-up sweep presets must have the same names")
 
 
 def triaxial_case(params: dict, preset: str, workdir: Path, nprocs: int) -> dict:

@@ -11,13 +11,12 @@ import re
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence
 
-__all__ = ["PRESETS", "TRIAXIAL_PRESSURES", "SPINUP_DENSITIES", "SPINUP_SOLVER_KEYS",
+__all__ = ["TRIAXIAL_PRESSURES", "SPINUP_DENSITIES", "SPINUP_SOLVER_KEYS",
            "STUDY_RHO_P_PER_RHO_B", "study_particle_density",
            "TRIAXIAL_DECK_KEYS", "SLIP_RULES",
            "REQUIRED_KEYS", "OPTIONAL_KEYS", "triaxial_parameter_sets", "spinup_parameter_sets",
            "spec_cases", "load_grid", "validate_cases", "case_id"]
 
-PRESETS = ("test", "low", "paper")
 
 TRIAXIAL_PRESSURES = (50e3, 100e3, 200e3)
 SPINUP_DENSITIES = (1800.0, 2400.0, 3000.0)

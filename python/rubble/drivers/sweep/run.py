@@ -20,7 +20,8 @@ import traceback
 from pathlib import Path
 from typing import Callable, List, Optional, Sequence
 
-from .grid import PRESETS, case_id, validate_cases
+from .cases import PRESETS
+from .grid import case_id, validate_cases
 
 __all__ = ["RUNNERS", "check_sweep", "resolve_runner", "write_json_atomic", "result_path",
            "run_case", "Progress", "run_sweep", "write_slurm"]

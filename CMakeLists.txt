@@ -153,6 +153,9 @@ foreach(_skip IN LISTS RUBBLE_SKIP)
 endforeach()
 # the gravity library is its own target (below), linked into the plugin
 list(FILTER RUBBLE_SOURCES EXCLUDE REGEX "/rubble_gravity_[a-z]+\\.cpp$")
+# the AVX-512 loop (below) last, after every file compiled for the plugin's own -march
+list(FILTER RUBBLE_SOURCES EXCLUDE REGEX "/pair_rubble_batch_avx512\\.cpp$")
+list(APPEND RUBBLE_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/USER-RUBBLE/pair_rubble_batch_avx512.cpp)
 add_library(rubbleplugin MODULE ${RUBBLE_SOURCES})
 target_link_libraries(rubbleplugin PRIVATE ${RUBBLE_LAMMPS_TARGETS})
 target_compile_definitions(rubbleplugin PRIVATE RUBBLE_BUILT_LAMMPS_NUM=${RUBBLE_BUILT_NUM}
@@ -189,6 +192,25 @@ if(_rubble_march)
   message(STATUS "USER-RUBBLE: compiling for -march=${_rubble_march} (RUBBLE_ARCH=${RUBBLE_ARCH})")
 else()
   message(STATUS "USER-RUBBLE: compiling for generic x86-64 (RUBBLE_ARCH=${RUBBLE_ARCH})")
+endif()
+# The batched contact loop a second time for x86-64-v4 (pair_rubble_batch_avx512.cpp), which
+# pair rubble runs where the CPU has AVX-512 (checked at run time, so the plugin still runs on any
+# x86-64-v3 CPU, and under valgrind, which hides AVX-512). Its forces are the same to the bit as
+# those of the x86-64-v3 loop; on the bench packing (bench/pair_rubble.py) it takes ~0.75 of the
+# pair time on an AVX-512 EPYC. Only with RUBBLE_ARCH=auto on an x86-64-v3 build. The file is
+# linked after pair_rubble_batch.cpp, which emits the same inline functions first (the linker
+# keeps the first copy, compiled for x86-64-v3).
+option(RUBBLE_AVX512 "also compile the batched contact loop for x86-64-v4, chosen at run time" ON)
+set(_rubble_avx512 "${CMAKE_CURRENT_SOURCE_DIR}/src/USER-RUBBLE/pair_rubble_batch_avx512.cpp")
+if(RUBBLE_AVX512 AND RUBBLE_ARCH STREQUAL "auto" AND _rubble_march STREQUAL "x86-64-v3")
+  include(CheckCXXCompilerFlag)
+  check_cxx_compiler_flag("-march=x86-64-v4" RUBBLE_HAVE_MARCH_X86_64_V4)
+  if(RUBBLE_HAVE_MARCH_X86_64_V4)
+    set_source_files_properties(${_rubble_avx512} PROPERTIES COMPILE_OPTIONS
+      "-fopenmp-simd;-fno-math-errno;-fno-trapping-math;-march=x86-64-v4")
+    target_compile_definitions(rubbleplugin PRIVATE RUBBLE_AVX512_BATCH)
+    message(STATUS "USER-RUBBLE: the batched contact loop also for -march=x86-64-v4 (run-time choice)")
+  endif()
 endif()
 
 # ---- gravity library (begin) ----------------------------------------------------------------

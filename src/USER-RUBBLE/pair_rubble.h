@@ -196,11 +196,16 @@ class PairRubble : public Pair {
   bool any_rolling, any_cohesive;    // which kernel the scene needs
   void prepare_coeffs();
   void destroy_batches();
-  template <int ROLLING, int COHESIVE, int MODE, int EXACT>
+  // The loop and its kernels are compiled for an instruction set ISA: 0 the plugin's own
+  // (pair_rubble_batch.cpp), 1 x86-64-v4 (pair_rubble_batch_avx512.cpp, the same source compiled
+  // again with AVX-512), which compute_batched chooses at run time where the CPU has it.
+  template <int ISA, int ROLLING, int COHESIVE, int MODE, int EXACT>
   double evaluate_batch(ContactBatch *b, int nb, double dt);
   using BatchKernel = double (PairRubble::*)(ContactBatch *, int, double);
-  BatchKernel select_kernel(int mode, bool exact) const;
-  template <int EVFLAG, int RECORD> void batch_loop(bool advance, bool apply, RunChecks &rc);
+  template <int ISA> BatchKernel select_kernel(int mode, bool exact) const;
+  template <int ISA, int EVFLAG, int RECORD>
+  void batch_loop(bool advance, bool apply, RunChecks &rc);
+  template <int ISA> void compute_batched_isa(bool record, bool advance, bool apply, RunChecks &rc);
 
  public:
   // number of contacts of each local atom

@@ -8,6 +8,11 @@
    pair_rubble.cpp computes (`pair_style rubble kernel scalar`), to round-off, about twice as
    fast. This file is compiled with -fopenmp-simd -fno-math-errno -fno-trapping-math (see
    CMakeLists.txt).
+
+   pair_rubble_batch_avx512.cpp includes this file with RUBBLE_BATCH_ISA 1 and compiles it for
+   x86-64-v4: the loop and its kernels (the templates with an ISA argument) exist twice, and
+   compute_batched, here, chooses the AVX-512 ones at run time where the CPU has them. Everything
+   else is compiled here only (RUBBLE_BATCH_ISA 0).
 ------------------------------------------------------------------------- */
 
 #include "pair_rubble.h"
@@ -21,6 +26,10 @@
 
 #include <cmath>
 #include <cstring>
+
+#ifndef RUBBLE_BATCH_ISA
+#define RUBBLE_BATCH_ISA 0
+#endif
 
 using namespace LAMMPS_NS;
 using namespace RubbleContact;
@@ -97,6 +106,7 @@ struct PairRubble::ContactBatch {
    per type pair coefficients in the form the kernel reads, and which kernel the scene needs
 ------------------------------------------------------------------------- */
 
+#if RUBBLE_BATCH_ISA == 0
 void PairRubble::prepare_coeffs()
 {
   const int n = atom->ntypes + 1;
@@ -122,6 +132,7 @@ void PairRubble::prepare_coeffs()
   }
   coeffs_ready = true;
 }
+#endif
 
 namespace {
 // One lane of the batched kernel: contact k of the batch. It is a function of its own so that
@@ -226,7 +237,7 @@ RUBBLE_INLINE double evaluate_lane(double (*__restrict col)[BATCH], int k, doubl
    the sum of all forces and torques (finite unless a contact blew up).
 ------------------------------------------------------------------------- */
 
-template <int ROLLING, int COHESIVE, int MODE, int EXACT>
+template <int ISA, int ROLLING, int COHESIVE, int MODE, int EXACT>
 double PairRubble::evaluate_batch(ContactBatch *b, int nb, double dt)
 {
   double (*__restrict col)[BATCH] = b->col;
@@ -240,20 +251,24 @@ double PairRubble::evaluate_batch(ContactBatch *b, int nb, double dt)
    the kernel for this scene: rolling/cohesion compiled in only where some type pair has them
 ------------------------------------------------------------------------- */
 
-PairRubble::BatchKernel PairRubble::select_kernel(int mode, bool exact) const
+template <int ISA> PairRubble::BatchKernel PairRubble::select_kernel(int mode, bool exact) const
 {
   // (SETUP does not advance the springs, so it never needs the exact kernel)
-  static const BatchKernel fast[3][3] = {
-      {&PairRubble::evaluate_batch<0, 0, STEP, 0>, &PairRubble::evaluate_batch<0, 0, DETAILED, 0>,
-       &PairRubble::evaluate_batch<0, 0, SETUP, 0>},
-      {&PairRubble::evaluate_batch<1, 0, STEP, 0>, &PairRubble::evaluate_batch<1, 0, DETAILED, 0>,
-       &PairRubble::evaluate_batch<1, 0, SETUP, 0>},
-      {&PairRubble::evaluate_batch<1, 1, STEP, 0>, &PairRubble::evaluate_batch<1, 1, DETAILED, 0>,
-       &PairRubble::evaluate_batch<1, 1, SETUP, 0>}};
-  static const BatchKernel full[3][2] = {
-      {&PairRubble::evaluate_batch<0, 0, STEP, 1>, &PairRubble::evaluate_batch<0, 0, DETAILED, 1>},
-      {&PairRubble::evaluate_batch<1, 0, STEP, 1>, &PairRubble::evaluate_batch<1, 0, DETAILED, 1>},
-      {&PairRubble::evaluate_batch<1, 1, STEP, 1>, &PairRubble::evaluate_batch<1, 1, DETAILED, 1>}};
+  static const BatchKernel fast[3][3] = {{&PairRubble::evaluate_batch<ISA, 0, 0, STEP, 0>,
+                                          &PairRubble::evaluate_batch<ISA, 0, 0, DETAILED, 0>,
+                                          &PairRubble::evaluate_batch<ISA, 0, 0, SETUP, 0>},
+                                         {&PairRubble::evaluate_batch<ISA, 1, 0, STEP, 0>,
+                                          &PairRubble::evaluate_batch<ISA, 1, 0, DETAILED, 0>,
+                                          &PairRubble::evaluate_batch<ISA, 1, 0, SETUP, 0>},
+                                         {&PairRubble::evaluate_batch<ISA, 1, 1, STEP, 0>,
+                                          &PairRubble::evaluate_batch<ISA, 1, 1, DETAILED, 0>,
+                                          &PairRubble::evaluate_batch<ISA, 1, 1, SETUP, 0>}};
+  static const BatchKernel full[3][2] = {{&PairRubble::evaluate_batch<ISA, 0, 0, STEP, 1>,
+                                          &PairRubble::evaluate_batch<ISA, 0, 0, DETAILED, 1>},
+                                         {&PairRubble::evaluate_batch<ISA, 1, 0, STEP, 1>,
+                                          &PairRubble::evaluate_batch<ISA, 1, 0, DETAILED, 1>},
+                                         {&PairRubble::evaluate_batch<ISA, 1, 1, STEP, 1>,
+                                          &PairRubble::evaluate_batch<ISA, 1, 1, DETAILED, 1>}};
   const int kind = any_cohesive ? 2 : (any_rolling ? 1 : 0);
   if (!exact) return fast[kind][mode];
   return mode == SETUP ? nullptr : full[kind][mode];
@@ -266,7 +281,7 @@ PairRubble::BatchKernel PairRubble::select_kernel(int mode, bool exact) const
    scatter. Forces are added in neighbour-list order, as a plain loop would add them.
 ------------------------------------------------------------------------- */
 
-template <int EVFLAG, int RECORD>
+template <int ISA, int EVFLAG, int RECORD>
 void PairRubble::batch_loop(bool advance, bool apply, RunChecks &rc)
 {
   const int nall = atom->nlocal + atom->nghost;
@@ -292,8 +307,8 @@ void PairRubble::batch_loop(bool advance, bool apply, RunChecks &rc)
   int **firstneigh = list->firstneigh;
 
   const int mode = !advance ? SETUP : ((RECORD || (EVFLAG && eflag_any)) ? DETAILED : STEP);
-  const BatchKernel kernel = select_kernel(mode, false);
-  const BatchKernel exact_kernel = select_kernel(mode, true);
+  const BatchKernel kernel = select_kernel<ISA>(mode, false);
+  const BatchKernel exact_kernel = select_kernel<ISA>(mode, true);
   double (*col)[BATCH] = batch->col;
   int *bi = batch->i, *bj = batch->j, *be = batch->e;
   // The working history of the history fix, as local pointers: the byte stores into the touch
@@ -513,21 +528,51 @@ void PairRubble::batch_loop(bool advance, bool apply, RunChecks &rc)
    the batched loop for this step's tally and recording
 ------------------------------------------------------------------------- */
 
+template <int ISA>
+void PairRubble::compute_batched_isa(bool record, bool advance, bool apply, RunChecks &rc)
+{
+  if (evflag) {
+    if (record)
+      batch_loop<ISA, 1, 1>(advance, apply, rc);
+    else
+      batch_loop<ISA, 1, 0>(advance, apply, rc);
+  } else {
+    if (record)
+      batch_loop<ISA, 0, 1>(advance, apply, rc);
+    else
+      batch_loop<ISA, 0, 0>(advance, apply, rc);
+  }
+}
+
+#if RUBBLE_BATCH_ISA == 0
+#if defined(RUBBLE_AVX512_BATCH)
+// compiled in pair_rubble_batch_avx512.cpp, not here
+extern template void PairRubble::compute_batched_isa<1>(bool, bool, bool, RunChecks &);
+
+namespace {
+// x86-64-v4's AVX-512 subsets, with their registers enabled by the OS (a CPU that hides them, as
+// valgrind's does, runs the loop of this file)
+bool cpu_has_avx512()
+{
+  static const bool yes = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
+                          __builtin_cpu_supports("avx512cd") &&
+                          __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl");
+  return yes;
+}
+}    // namespace
+#endif
+
 void PairRubble::compute_batched(bool record, bool advance, bool apply, RunChecks &rc)
 {
   if (!batch) batch = new ContactBatch();
   if (!coeffs_ready) prepare_coeffs();
-  if (evflag) {
-    if (record)
-      batch_loop<1, 1>(advance, apply, rc);
-    else
-      batch_loop<1, 0>(advance, apply, rc);
-  } else {
-    if (record)
-      batch_loop<0, 1>(advance, apply, rc);
-    else
-      batch_loop<0, 0>(advance, apply, rc);
+#if defined(RUBBLE_AVX512_BATCH)
+  if (cpu_has_avx512()) {
+    compute_batched_isa<1>(record, advance, apply, rc);
+    return;
   }
+#endif
+  compute_batched_isa<0>(record, advance, apply, rc);
 }
 
 /* ---------------------------------------------------------------------- */
@@ -540,3 +585,6 @@ void PairRubble::destroy_batches()
   batch = rare_batch = nullptr;
   coeffs = nullptr;
 }
+#else
+template void PairRubble::compute_batched_isa<RUBBLE_BATCH_ISA>(bool, bool, bool, RunChecks &);
+#endif

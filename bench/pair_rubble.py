@@ -120,9 +120,10 @@ def pair_block(kind: str) -> str:
 def timing(out: str):
     loop = re.search(r"Loop time of ([\d.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms", out)
     pair = re.search(r"^Pair\s+\|\s+([\d.eE+-]+)\s+\|\s+([\d.eE+-]+)", out, re.M)
+    cpu = re.search(r"^([\d.]+)% CPU use", out, re.M)
     t, steps, atoms = float(loop[1]), int(loop[3]), int(loop[4])
     tp = float(pair[2]) if pair else float("nan")
-    return t, tp, steps, atoms
+    return t, tp, steps, atoms, float(cpu[1]) / 100 if cpu else float("nan")
 
 
 # tau/50 of the lightest pair
@@ -150,11 +151,11 @@ run 200
 run {steps}
 """
     out = run(deck, workdir, nprocs=nprocs, name=f"in.{kind.replace('/', '_')}")
-    t, tp, st, atoms = timing(out[out.rfind("Loop time"):])    # the timed (second) run
+    t, tp, st, atoms, cpu = timing(out[out.rfind("Loop time"):])    # the timed (second) run
     m = re.findall(r"^\s+\d+\s+([\d.eE+-]+)\s*$", out, re.M)
     contacts = float(m[-1]) / 2 if m else float("nan")
     return {"kind": kind, "nprocs": nprocs, "loop": t, "pair": tp, "steps": st, "atoms": atoms,
-            "contacts_per_atom": 2 * contacts / atoms}
+            "cpu": cpu, "contacts_per_atom": 2 * contacts / atoms}
 
 
 PAIR_CLASS = {"rubble": "PairRubble", "rubble-lean": "PairRubble", "granular": "PairGranular",
@@ -206,15 +207,21 @@ def main(argv=None):
     print(f"\n{n} particles, {steps} steps, contacts per particle "
           f"{ref['rubble']['contacts_per_atom']:.2f}")
     print(f"{'pair style':<34}{'ranks':>6}{'pair ns/atom-step':>19}{'step ns/atom-step':>19}"
-          f"{'pair / granular':>17}")
+          f"{'pair / granular':>17}{'x CPU use':>11}{'/ g/h/h':>9}")
     for r in rows:
         ns_pair = r["pair"] / (r["atoms"] * r["steps"]) * 1e9 * r["nprocs"]
         ns_step = r["loop"] / (r["atoms"] * r["steps"]) * 1e9
         ratio = r["pair"] * r["nprocs"] / ref["granular"]["pair"]
+        # on a shared machine: the pair time scaled by the loop's CPU share (LAMMPS' "% CPU
+        # use"), and its ratio to gran/hooke/history's, both less sensitive to other jobs
+        ns_cpu = ns_pair * r["cpu"]
+        ghh = ref["gran/hooke/history"]
+        ghh_cpu = ghh["pair"] * ghh["cpu"] / (ghh["atoms"] * ghh["steps"]) * 1e9
         label = {"rubble": "rubble (all five parts)", "rubble-lean": "rubble beta=0 c=0",
                  "granular": "granular hooke/linear_history/sds/sds",
                  "gran/hooke/history": "gran/hooke/history"}[r["kind"]]
-        print(f"{label:<34}{r['nprocs']:>6}{ns_pair:>19.1f}{ns_step:>19.1f}{ratio:>17.2f}")
+        print(f"{label:<34}{r['nprocs']:>6}{ns_pair:>19.1f}{ns_step:>19.1f}{ratio:>17.2f}"
+              f"{ns_cpu:>11.1f}{ns_cpu / ghh_cpu:>9.2f}")
     r1 = ref["rubble"]
     r2 = [r for r in rows if r["nprocs"] == 2][0]
     print(f"\nrubble speed-up 2 ranks over 1 (loop time): {r1['loop'] / r2['loop']:.2f}x")
@@ -223,7 +230,8 @@ def main(argv=None):
     # LAMMPS_SMALLBIG) plus 10 doubles (sliding 3, rolling 3, twisting 1, normal 3)
     print("history per contact: 2 copies x (4 + 10 x 8) bytes = 168 bytes "
           "(plus per-atom capacity slack, grown by 1.5x when an atom needs more)")
-    print("(pair ns/atom-step for 2 ranks is rank-seconds: pair time x ranks)")
+    print("(pair ns/atom-step for 2 ranks is rank-seconds: pair time x ranks; 'x CPU use' is that\n"
+          " times the run's CPU share, and '/ g/h/h' its ratio to gran/hooke/history's)")
     if a.instructions:
         nsteps = 50
         print(f"\ninstructions per atom-step in the pair compute (callgrind, {nsteps} steps):")

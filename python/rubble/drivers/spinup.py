@@ -294,6 +294,11 @@ def longest_restart_period(rundir: Path) -> float:
     return max(periods) if periods else float(th["T"][0])
 
 
+def hold_dir(rundir: Path, T_hold: float) -> Path:
+    """The directory of the hold at ``T_hold`` (s) of the path in ``rundir``, by default name."""
+    return Path(rundir) / f"hold_{T_hold:.1f}"
+
+
 def hold(rundir: Path, T_hold: float, hold_time: float, nprocs: int = 1,
          variables: Optional[Mapping[str, object]] = None, rtol: float = 2e-3,
          log=print, segment: int = SEGMENT_STEPS, name: Optional[str] = None) -> bool:
@@ -316,7 +321,7 @@ def hold(rundir: Path, T_hold: float, hold_time: float, nprocs: int = 1,
     if not cand:
         raise ValueError(f"no restart of {rundir} before disruption at a period >= {T_hold} s")
     T_k, step, f = min(cand)
-    hdir = rundir / (name or f"hold_{T_hold:.1f}")
+    hdir = rundir / name if name else hold_dir(rundir, T_hold)
     hdir.mkdir(exist_ok=True)
     v = dict(base)
     v.update(restart_from=str(f.resolve()), T_start=f"{T_k:.12g}", settle=0,

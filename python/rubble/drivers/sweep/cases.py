@@ -171,7 +171,7 @@ def spinup_case(params: dict, preset: str, workdir: Path, nprocs: int) -> dict:
                body=sp.body, body_seed=seed, path_wall_s=path.get("wall_time_s"))
     # the case's cost over every session that ran a piece of it (a resumed case's own call is
     # only the part run last): the path's pieces and each hold's (hold.json)
-    hold_walls = [json.loads((pdir / f"hold_{T:.1f}" / "hold.json").read_text()).get("wall_s", 0.0)
+    hold_walls = [json.loads((S.hold_dir(pdir, T) / "hold.json").read_text()).get("wall_s", 0.0)
                   for T in holds]
     out.update(holds_wall_s=float(sum(hold_walls)),
                wall_total_s=float((path.get("wall_time_s") or 0.0) + sum(hold_walls)))
@@ -180,7 +180,7 @@ def spinup_case(params: dict, preset: str, workdir: Path, nprocs: int) -> dict:
     out.update(disruption_outcome(pdir))
     stable = [T for T, c in holds.items() if not c]
     if stable:
-        out.update(failure_point(pdir / f"hold_{min(stable):.1f}"))
+        out.update(failure_point(S.hold_dir(pdir, min(stable))))
     return out
 
 

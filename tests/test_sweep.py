@@ -644,10 +644,13 @@ def test_publish_copies_the_record_with_compact_curves_and_collects_it(tmp_path)
         sweep.write_json_atomic(d / "result.json", dict(params=case, result=dict(
             I1=i1, sqrtJ2=sj, E=1e8, nu=0.25, curve="curve.csv.gz")))
     (src / "specimens").mkdir()
-    (src / "specimens" / "specimen_tiny.json").write_text(json.dumps(dict(packing=0.58)))
+    (src / "specimens" / "specimen_tiny.json").write_text(json.dumps(dict(
+        packing=0.58, specimen=str(src / "specimens" / "specimen_tiny.in"))))
     agg = sweep.publish(src, dest)
     assert agg["n_results"] == 3 and (dest / "triaxial_table.md").is_file()
-    assert (dest / "specimens" / "specimen_tiny.json").is_file()
+    # the record names the specimen file inside itself, not by the path where the sweep ran
+    rep = json.loads((dest / "specimens" / "specimen_tiny.json").read_text())
+    assert rep == dict(packing=0.58, specimen="specimens/specimen_tiny.in")
     back = triaxial.read_curve(sweep.result_path(dest, cases[0]).parent / "curve.csv.gz")
     assert tuple(back) == tuple(c for c in PUBLISHED_CURVE_COLUMNS if c in back)
     assert "packing" not in back and "time" not in back

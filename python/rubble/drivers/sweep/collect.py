@@ -194,7 +194,15 @@ def publish(outdir: Path, dest: Path) -> dict:
         for f in sorted((outdir / sub).rglob("*.json")) if (outdir / sub).is_dir() else []:
             target = dest / sub / f.relative_to(outdir / sub)
             target.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy(f, target)
+            rep = json.loads(f.read_text())
+            # a record names its files inside itself, not where the sweep ran
+            paths = {k: Path(v) for k, v in rep.items() if isinstance(v, str) and Path(v).is_absolute()}
+            if not paths:
+                shutil.copy(f, target)
+                continue
+            for k, p in paths.items():
+                rep[k] = str(p.relative_to(outdir)) if p.is_relative_to(outdir) else p.name
+            target.write_text(json.dumps(rep, indent=1) + "\n")
     return collect(dest)
 
 

@@ -5,6 +5,7 @@
 // cases with `test_gravity_refresh`, one with `test_gravity_refresh NAME` (ctest runs each case
 // as gravity_refresh.NAME). Every case prints the figures it checks.
 
+#include "check.h"
 #include "rubble_gravity_refresh.h"
 
 #include <algorithm>
@@ -24,18 +25,6 @@ using rubble::gravity::SerialReduce;
 using rubble::gravity::Settings;
 
 namespace {
-
-int failures = 0;
-
-#define CHECK(cond, ...)                                                                           \
-  do {                                                                                             \
-    if (!(cond)) {                                                                                 \
-      ++failures;                                                                                  \
-      std::printf("  FAILED %s:%d: %s: ", __FILE__, __LINE__, #cond);                              \
-      std::printf(__VA_ARGS__);                                                                    \
-      std::printf("\n");                                                                           \
-    }                                                                                              \
-  } while (0)
 
 constexpr double G = 6.674e-11;
 constexpr double PI = 3.14159265358979323846;
@@ -354,16 +343,16 @@ void best_rotation()
           }
         const double det = R[0] * (R[4] * R[8] - R[5] * R[7]) - R[1] * (R[3] * R[8] - R[5] * R[6]) +
                            R[2] * (R[3] * R[7] - R[4] * R[6]);
-        CHECK(err < 1e-13, "%s axis (%g %g %g) angle %.10g: |R - R_true| = %.3g",
-              flat ? "flat" : "ball", axis[0], axis[1], axis[2], angle, err);
-        CHECK(det > 0.0, "det %.17g", det);
+        CHECK_MSG(err < 1e-13, "%s axis (%g %g %g) angle %.10g: |R - R_true| = %.3g",
+                  flat ? "flat" : "ball", axis[0], axis[1], axis[2], angle, err);
+        CHECK_MSG(det > 0.0, "det %.17g", det);
         worst = std::max(worst, err);
         worst_orth = std::max(worst_orth, orth);
       }
     std::printf("  %s body, %zu rotations (angles 1e-7 .. pi): largest |R - R_true| = %.2e, "
                 "|R^T R - 1| = %.2e\n",
                 flat ? "flat" : "3-d", sizeof(axes) / sizeof(axes[0]) * 6, worst, worst_orth);
-    CHECK(worst_orth < 1e-14, "orthogonality %.3g", worst_orth);
+    CHECK_MSG(worst_orth < 1e-14, "orthogonality %.3g", worst_orth);
 
     // noisy offsets (5% of the radius): no nearby rotation fits better
     Rng rng(22);
@@ -401,8 +390,9 @@ void best_rotation()
     std::printf("  noisy offsets: J(R) / J(R_true) = %.6f, smallest J(turned by 1e-4) / J(R) - 1 "
                 "= %.2e\n",
                 J0 / J(Rt), least_gain);
-    CHECK(J0 <= J(Rt), "the true rotation fits the noisy offsets better: %.17g > %.17g", J0, J(Rt));
-    CHECK(least_gain > 0.0, "a turn by 1e-4 fits better: %.3g", least_gain);
+    CHECK_MSG(J0 <= J(Rt), "the true rotation fits the noisy offsets better: %.17g > %.17g", J0,
+              J(Rt));
+    CHECK_MSG(least_gain > 0.0, "a turn by 1e-4 fits better: %.3g", least_gain);
   }
 }
 
@@ -434,20 +424,20 @@ void rigid_motion()
     std::printf("  %-6s ok %d movers %d estimate %.2e: |R - R_true| %.2e, |X - (R X0 + t)| %.2e m"
                 ", field against the turned stored one %.2e (max over RMS), U change %.2e J\n",
                 mode_name(mode), u.ok, u.movers, u.estimate, rerr, terr, dturn, u.denergy);
-    CHECK(u.ok && u.movers == 0, "ok %d movers %d", u.ok, u.movers);
-    CHECK(u.estimate < 1e-12, "estimate %.3g", u.estimate);
-    CHECK(rerr < 1e-13, "rotation %.3g", rerr);
-    CHECK(terr < 1e-9, "translation %.3g m", terr);
-    CHECK(dturn < 1e-12, "field %.3g", dturn);
-    CHECK(same_phi, "the potential is not the stored one");
+    CHECK_MSG(u.ok && u.movers == 0, "ok %d movers %d", u.ok, u.movers);
+    CHECK_MSG(u.estimate < 1e-12, "estimate %.3g", u.estimate);
+    CHECK_MSG(rerr < 1e-13, "rotation %.3g", rerr);
+    CHECK_MSG(terr < 1e-9, "translation %.3g m", terr);
+    CHECK_MSG(dturn < 1e-12, "field %.3g", dturn);
+    CHECK_MSG(same_phi, "the potential is not the stored one");
     if (mode == Mode::direct) {
       const Exact ex = exact(l.x, l.m);
       const double d = max_diff(l.acc, ex.a);
       std::printf("         against a fresh exact sum at the new positions: %.2e; U %.6e J\n", d,
                   ex.U);
-      CHECK(d < 1e-12, "against the exact sum %.3g", d);
-      CHECK(std::fabs(u.denergy) < 1e-12 * std::fabs(ex.U), "energy change %.3g of U %.3g",
-            u.denergy, ex.U);
+      CHECK_MSG(d < 1e-12, "against the exact sum %.3g", d);
+      CHECK_MSG(std::fabs(u.denergy) < 1e-12 * std::fabs(ex.U), "energy change %.3g of U %.3g",
+                u.denergy, ex.U);
     }
   }
 }
@@ -496,14 +486,14 @@ void movers_exact()
                 "%.2e, energy change %.6e J against exact %.6e J\n",
                 mode_name(mode), u.ok, u.movers, u.estimate, dmax, drms, dmover,
                 max_diff(turned, ex.a), dphi, u.denergy, ex.U - ex0.U);
-    CHECK(u.ok && u.movers == 4, "ok %d movers %d", u.ok, u.movers);
-    CHECK(u.estimate < 1e-12, "estimate %.3g", u.estimate);
+    CHECK_MSG(u.ok && u.movers == 4, "ok %d movers %d", u.ok, u.movers);
+    CHECK_MSG(u.estimate < 1e-12, "estimate %.3g", u.estimate);
     if (mode == Mode::direct) {
-      CHECK(dmax < 1e-12, "direct: %.3g", dmax);
-      CHECK(dphi < 1e-12, "direct potential: %.3g", dphi);
-      CHECK(std::fabs(dU) < 1e-12 * std::fabs(ex.U), "energy change off by %.3g J", dU);
+      CHECK_MSG(dmax < 1e-12, "direct: %.3g", dmax);
+      CHECK_MSG(dphi < 1e-12, "direct potential: %.3g", dphi);
+      CHECK_MSG(std::fabs(dU) < 1e-12 * std::fabs(ex.U), "energy change off by %.3g J", dU);
     } else {
-      CHECK(drms < 2e-3 && dmover < 1e-2, "tree: RMS %.3g, movers %.3g", drms, dmover);
+      CHECK_MSG(drms < 2e-3 && dmover < 1e-2, "tree: RMS %.3g, movers %.3g", drms, dmover);
     }
   }
 }
@@ -562,14 +552,15 @@ void stretch_within_tol()
     std::printf("  stretch %.2g: ok %d movers %d, estimate %.4e (recomputed %.4e); field error "
                 "against the exact sum: RMS %.3e = %.2f tol\n",
                 eps, ru.ok, ru.movers, ru.estimate, emax, err[pass], err[pass] / tol);
-    CHECK(ru.ok && ru.movers == 0, "ok %d movers %d", ru.ok, ru.movers);
-    CHECK(std::fabs(ru.estimate - emax) < 1e-9 * emax, "estimate %.17g vs %.17g", ru.estimate,
-          emax);
-    CHECK(ru.estimate <= eps * (1 + 1e-6) && ru.estimate > 0.5 * eps, "estimate %.3g", ru.estimate);
-    CHECK(err[pass] < tol, "RMS error %.3g above tol %.3g", err[pass], tol);
+    CHECK_MSG(ru.ok && ru.movers == 0, "ok %d movers %d", ru.ok, ru.movers);
+    CHECK_MSG(std::fabs(ru.estimate - emax) < 1e-9 * emax, "estimate %.17g vs %.17g", ru.estimate,
+              emax);
+    CHECK_MSG(ru.estimate <= eps * (1 + 1e-6) && ru.estimate > 0.5 * eps, "estimate %.3g",
+              ru.estimate);
+    CHECK_MSG(err[pass] < tol, "RMS error %.3g above tol %.3g", err[pass], tol);
   }
   std::printf("  error ratio at a stretch x2: %.3f (first order: 2)\n", err[0] / err[1]);
-  CHECK(err[0] / err[1] > 1.9 && err[0] / err[1] < 2.1, "ratio %.3g", err[0] / err[1]);
+  CHECK_MSG(err[0] / err[1] > 1.9 && err[0] / err[1] < 2.1, "ratio %.3g", err[0] / err[1]);
 }
 
 // With momentum yes the applied field has no net force and no torque about the centre of mass
@@ -600,14 +591,14 @@ void momentum_balance()
                   "quiet step (movers %d) %.1e / %.1e, with movers (%d) %.1e / %.1e\n",
                   mode_name(mode), mom ? "yes" : "no", f0, t0, uq.movers, fq, tq, um.movers, fm,
                   tm);
-      CHECK(uq.ok && uq.movers == 0 && um.ok && um.movers == 3, "quiet %d/%d, movers %d/%d", uq.ok,
-            uq.movers, um.ok, um.movers);
+      CHECK_MSG(uq.ok && uq.movers == 0 && um.ok && um.movers == 3, "quiet %d/%d, movers %d/%d",
+                uq.ok, uq.movers, um.ok, um.movers);
       if (mom) {
-        CHECK(f0 < 1e-14 && t0 < 1e-14, "refresh: %.3g %.3g", f0, t0);
-        CHECK(fq < 1e-14 && tq < 1e-14, "quiet: %.3g %.3g", fq, tq);
-        CHECK(fm < 1e-14 && tm < 1e-14, "movers: %.3g %.3g", fm, tm);
+        CHECK_MSG(f0 < 1e-14 && t0 < 1e-14, "refresh: %.3g %.3g", f0, t0);
+        CHECK_MSG(fq < 1e-14 && tq < 1e-14, "quiet: %.3g %.3g", fq, tq);
+        CHECK_MSG(fm < 1e-14 && tm < 1e-14, "movers: %.3g %.3g", fm, tm);
       } else {
-        CHECK(fq > 1e-9 && tq > 1e-9, "without the balance: %.3g %.3g", fq, tq);
+        CHECK_MSG(fq > 1e-9 && tq > 1e-9, "without the balance: %.3g %.3g", fq, tq);
       }
     }
 }
@@ -630,7 +621,7 @@ void decisions()
     Local l = moved(b, Rt, SHIFT, {}, 72);
     const bool at49 = reuse(k.r, l, 49).ok, at50 = reuse(k.r, l, 50).ok;
     std::printf("  every_max 50: reuse at step 49 %d, at step 50 %d\n", at49, at50);
-    CHECK(at49 && !at50, "%d %d", at49, at50);
+    CHECK_MSG(at49 && !at50, "%d %d", at49, at50);
     Local unknown = l;
     unknown.idx[5] = -1;
     Local fewer = l;
@@ -639,7 +630,7 @@ void decisions()
     fewer.x.resize(3 * fewer.idx.size());
     const bool u1 = reuse(k.r, unknown).ok, u2 = reuse(k.r, fewer).ok;
     std::printf("  an unknown particle: %d, one particle fewer: %d\n", u1, u2);
-    CHECK(!u1 && !u2, "%d %d", u1, u2);
+    CHECK_MSG(!u1 && !u2, "%d %d", u1, u2);
   }
   for (double frac : {0.005, 0.01}) {    // 6 or 12 of 1200 movers allowed
     rs.movers = frac;
@@ -647,8 +638,8 @@ void decisions()
     Local l = moved(b, Rt, SHIFT, disp, 73);
     const Reuse u = reuse(k.r, l);
     std::printf("  8 movers, fraction %.3f allowed: ok %d (movers %d)\n", frac, u.ok, u.movers);
-    CHECK(u.ok == (frac > 0.0067), "fraction %.3g: ok %d", frac, u.ok);
-    if (u.ok) CHECK(u.movers == 8, "movers %d", u.movers);
+    CHECK_MSG(u.ok == (frac > 0.0067), "fraction %.3g: ok %d", frac, u.ok);
+    if (u.ok) CHECK_MSG(u.movers == 8, "movers %d", u.movers);
   }
   {
     Refresh r(settings(Mode::tree), rs);
@@ -661,7 +652,7 @@ void decisions()
                             de, serial);
     const bool u = reuse(r, l).ok;
     std::printf("  no field kept: frozen %d, reuse %d\n", f, u);
-    CHECK(!f && !u && !r.kept(), "%d %d", f, u);
+    CHECK_MSG(!f && !u && !r.kept(), "%d %d", f, u);
   }
 }
 
@@ -697,13 +688,13 @@ void frozen_energy()
     std::printf("  displacements %.2f m: ok %d, field the stored one %d; energy change %.6e J, "
                 "exact %.6e J, difference %.3e J\n",
                 delta, ok, same, de, dU[pass], err[pass]);
-    CHECK(ok && same, "ok %d same %d", ok, same);
-    CHECK(err[pass] < 0.05 * std::fabs(dU[pass]), "first order off: %.3g of %.3g", err[pass],
-          dU[pass]);
+    CHECK_MSG(ok && same, "ok %d same %d", ok, same);
+    CHECK_MSG(err[pass] < 0.05 * std::fabs(dU[pass]), "first order off: %.3g of %.3g", err[pass],
+              dU[pass]);
   }
   std::printf("  energy error ratio at displacements x2: %.2f (second order: 4)\n",
               err[0] / err[1]);
-  CHECK(err[0] / err[1] > 3.5 && err[0] / err[1] < 4.5, "ratio %.3g", err[0] / err[1]);
+  CHECK_MSG(err[0] / err[1] > 3.5 && err[0] / err[1] < 4.5, "ratio %.3g", err[0] / err[1]);
 }
 
 // The walk of the stored tree for the movers (Tree::evaluate_points), against exact sums that
@@ -776,8 +767,8 @@ void points_walk()
     std::printf("  %-6s theta %.1f: error near its particle (RMS over RMS field) %.2e, 5 km out "
                 "(largest relative) %.2e\n",
                 mode_name(run.mode), run.theta, near, far);
-    CHECK(near < run.tol_near && far < run.tol_far, "%s theta %.2g: %.3g %.3g", mode_name(run.mode),
-          run.theta, near, far);
+    CHECK_MSG(near < run.tol_near && far < run.tol_far, "%s theta %.2g: %.3g %.3g",
+              mode_name(run.mode), run.theta, near, far);
   }
 }
 
@@ -812,17 +803,12 @@ void restore()
     std::printf("  %-4s movers %d: restored field gives the same step bit for bit %d; without "
                 "masses: frozen %d, reuse %d\n",
                 mode_name(mode), u1.movers, same, f3, u3);
-    CHECK(u1.ok && u1.movers == 1 && same, "ok %d movers %d same %d", u1.ok, u1.movers, same);
-    CHECK(f3 && !u3, "%d %d", f3, u3);
+    CHECK_MSG(u1.ok && u1.movers == 1 && same, "ok %d movers %d same %d", u1.ok, u1.movers, same);
+    CHECK_MSG(f3 && !u3, "%d %d", f3, u3);
   }
 }
 
-struct Case {
-  const char *name;
-  std::function<void()> run;
-};
-
-const Case cases[] = {
+const RubbleTest::Case cases[] = {
     {"best_rotation", best_rotation},
     {"rigid_motion", rigid_motion},
     {"movers_exact", movers_exact},
@@ -838,22 +824,5 @@ const Case cases[] = {
 
 int main(int argc, char **argv)
 {
-  int ran = 0;
-  for (const Case &c : cases) {
-    bool selected = argc < 2;
-    for (int a = 1; a < argc; ++a) selected = selected || std::strcmp(argv[a], c.name) == 0;
-    if (!selected) continue;
-    const int before = failures;
-    std::printf("%s\n", c.name);
-    c.run();
-    std::printf("%s: %s\n", c.name, failures == before ? "ok" : "FAILED");
-    ++ran;
-  }
-  if (ran == 0) {
-    std::printf("no such case; cases:");
-    for (const Case &c : cases) std::printf(" %s", c.name);
-    std::printf("\n");
-    return 2;
-  }
-  return failures == 0 ? 0 : 1;
+  return RubbleTest::run_cases(cases, argc, argv);
 }

@@ -4,6 +4,7 @@
 // with `test_gravity_tree NAME` (ctest runs each case as gravity_tree.NAME). Every case prints
 // the figures it checks.
 
+#include "check.h"
 #include "rubble_gravity_tree.h"
 
 #include <algorithm>
@@ -22,18 +23,6 @@ using rubble::gravity::Settings;
 using rubble::gravity::Tree;
 
 namespace {
-
-int failures = 0;
-
-#define CHECK(cond, ...)                                                                           \
-  do {                                                                                             \
-    if (!(cond)) {                                                                                 \
-      ++failures;                                                                                  \
-      std::printf("  FAILED %s:%d: %s: ", __FILE__, __LINE__, #cond);                              \
-      std::printf(__VA_ARGS__);                                                                    \
-      std::printf("\n");                                                                           \
-    }                                                                                              \
-  } while (0)
 
 constexpr double G = 6.674e-11;
 
@@ -195,10 +184,10 @@ void exact_theta0()
                     "pp terms/particle %.1f, cell terms %.0f, cell-cell %.0f\n",
                     mode_name(mode), order, simd, e.max, e.phimax, f.nint.pp / b.n(), f.nint.pc,
                     f.nint.cc);
-        CHECK(e.max < 1e-12, "max rel. error %.3g", e.max);
-        CHECK(e.phimax < 1e-12, "max rel. potential error %.3g", e.phimax);
-        CHECK(f.nint.pp == (double) b.n() * b.n(), "pp %.0f", f.nint.pp);
-        CHECK(f.nint.pc == 0.0 && f.nint.cc == 0.0, "pc %.0f cc %.0f", f.nint.pc, f.nint.cc);
+        CHECK_MSG(e.max < 1e-12, "max rel. error %.3g", e.max);
+        CHECK_MSG(e.phimax < 1e-12, "max rel. potential error %.3g", e.phimax);
+        CHECK_MSG(f.nint.pp == (double) b.n() * b.n(), "pp %.0f", f.nint.pp);
+        CHECK_MSG(f.nint.pc == 0.0 && f.nint.cc == 0.0, "pc %.0f cc %.0f", f.nint.pc, f.nint.cc);
       }
 }
 
@@ -213,8 +202,8 @@ void error_falls_with_theta()
       const Errors e = errors(library(b, settings(mode, theta, 3)), ref);
       std::printf("  %-4s theta %.2f: RMS rel. error %.3e, max %.3e\n", mode_name(mode), theta,
                   e.rms, e.max);
-      CHECK(e.rms < 0.7 * last, "%s theta %.2f: RMS %.3g not below 0.7 x %.3g", mode_name(mode),
-            theta, e.rms, last);
+      CHECK_MSG(e.rms < 0.7 * last, "%s theta %.2f: RMS %.3g not below 0.7 x %.3g", mode_name(mode),
+                theta, e.rms, last);
       last = e.rms;
     }
   }
@@ -231,8 +220,8 @@ void error_falls_with_order()
       const Errors e = errors(library(b, settings(mode, 0.5, order)), ref);
       std::printf("  %-4s order %d: RMS rel. error %.3e, max %.3e\n", mode_name(mode), order, e.rms,
                   e.max);
-      CHECK(e.rms < 0.7 * last, "%s order %d: RMS %.3g not below 0.7 x %.3g", mode_name(mode),
-            order, e.rms, last);
+      CHECK_MSG(e.rms < 0.7 * last, "%s order %d: RMS %.3g not below 0.7 x %.3g", mode_name(mode),
+                order, e.rms, last);
       last = e.rms;
     }
   }
@@ -253,10 +242,10 @@ void rms_default_theta()
                 "terms/particle %.0f (direct: %d)\n",
                 mode_name(mode), s.theta, s.order, e.rms, e.max, (f.nint.pp + f.nint.pc) / b.n(),
                 b.n());
-    CHECK(e.rms < 1e-3, "%s: RMS %.3g", mode_name(mode), e.rms);
-    CHECK(e.max < 3e-2, "%s: max %.3g", mode_name(mode), e.max);
-    CHECK(f.nint.pp + f.nint.pc < 0.3 * b.n() * (double) b.n(), "not a tree: %.0f terms",
-          f.nint.pp + f.nint.pc);
+    CHECK_MSG(e.rms < 1e-3, "%s: RMS %.3g", mode_name(mode), e.rms);
+    CHECK_MSG(e.max < 3e-2, "%s: max %.3g", mode_name(mode), e.max);
+    CHECK_MSG(f.nint.pp + f.nint.pc < 0.3 * b.n() * (double) b.n(), "not a tree: %.0f terms",
+              f.nint.pp + f.nint.pc);
   }
 }
 
@@ -290,9 +279,9 @@ void uniform_ball_interior()
     std::printf("  %-6s N = %d, %d inside 0.1 R < r < 0.8 R: max |a_r / (-G M r / R^3) - 1| "
                 "= %.2e, fitted slope / expected - 1 = %.2e, max tangential / radial %.2e\n",
                 mode_name(mode), b.n(), ninner, worst, slope / k - 1.0, tang);
-    CHECK(ninner > 500, "%d", ninner);
-    CHECK(worst < 0.02, "%s: %.3g", mode_name(mode), worst);
-    CHECK(std::fabs(slope / k - 1.0) < 5e-3, "%s: %.3g", mode_name(mode), slope / k - 1.0);
+    CHECK_MSG(ninner > 500, "%d", ninner);
+    CHECK_MSG(worst < 0.02, "%s: %.3g", mode_name(mode), worst);
+    CHECK_MSG(std::fabs(slope / k - 1.0) < 5e-3, "%s: %.3g", mode_name(mode), slope / k - 1.0);
   }
 }
 
@@ -312,14 +301,14 @@ void fmm_against_direct()
     std::printf("  fmm leaf %d: RMS rel. error %.3e (max %.3e, potential %.2e); against tree: "
                 "RMS %.3e; cell-cell terms/particle %.2f\n",
                 Tree(s).settings().leaf, e.rms, e.max, e.phimax, et.rms, f.nint.cc / b.n());
-    CHECK(e.rms < 1e-3, "RMS %.3g", e.rms);
-    CHECK(e.phimax < 5e-4, "potential %.3g", e.phimax);
-    CHECK(et.rms < 2e-3, "against tree %.3g", et.rms);
-    CHECK(f.nint.cc > 0.0, "no cell-cell terms");
+    CHECK_MSG(e.rms < 1e-3, "RMS %.3g", e.rms);
+    CHECK_MSG(e.phimax < 5e-4, "potential %.3g", e.phimax);
+    CHECK_MSG(et.rms < 2e-3, "against tree %.3g", et.rms);
+    CHECK_MSG(f.nint.cc > 0.0, "no cell-cell terms");
   }
   for (bool simd : {true, false}) {
     const Errors e = errors(library(b, settings(Mode::direct, 0.5, 3, simd)), ref);
-    CHECK(e.max < 1e-12, "direct simd %d: %.3g", simd, e.max);
+    CHECK_MSG(e.max < 1e-12, "direct simd %d: %.3g", simd, e.max);
   }
 }
 
@@ -346,7 +335,7 @@ void translation_invariance()
       const double tol = 1e-16 * std::fabs(shift);
       std::printf("  %-6s shift %.1e: RMS rel. change %.2e, max %.2e (tolerance RMS %.1e)\n",
                   mode_name(mode), shift, e.rms, e.max, tol);
-      CHECK(e.rms < tol, "%s shift %.3g: RMS %.3g", mode_name(mode), shift, e.rms);
+      CHECK_MSG(e.rms < tol, "%s shift %.3g: RMS %.3g", mode_name(mode), shift, e.rms);
     }
   }
 }
@@ -373,8 +362,8 @@ void subset_of_targets()
     }
     std::printf("  %-6s %d targets of %d: %d bit for bit equal, %d others untouched\n",
                 mode_name(mode), nt, b.n(), same, untouched);
-    CHECK(same == nt, "%s: %d of %d", mode_name(mode), same, nt);
-    CHECK(untouched == b.n() - nt, "%s: %d", mode_name(mode), untouched);
+    CHECK_MSG(same == nt, "%s: %d of %d", mode_name(mode), same, nt);
+    CHECK_MSG(untouched == b.n() - nt, "%s: %d", mode_name(mode), untouched);
   }
 }
 
@@ -407,7 +396,7 @@ void net_force()
   double f0, t0;
   net_force_and_torque(b, ref, f0, t0);
   std::printf("  exact sum: |sum m a| / sum |m a| = %.2e, torque %.2e\n", f0, t0);
-  CHECK(f0 < 1e-14 && t0 < 1e-14, "exact sum: %.3g %.3g", f0, t0);
+  CHECK_MSG(f0 < 1e-14 && t0 < 1e-14, "exact sum: %.3g %.3g", f0, t0);
   for (Mode mode : {Mode::direct, Mode::tree, Mode::fmm}) {
     Field f = library(b, settings(mode, 0.5, 3));
     double fa, ta, fb, tb;
@@ -419,21 +408,16 @@ void net_force()
     std::printf("  %-6s |sum m a| / sum |m a| = %.2e -> %.2e, torque %.2e -> %.2e; RMS rel. "
                 "error %.4e -> %.4e, max %.3e -> %.3e\n",
                 mode_name(mode), fa, fb, ta, tb, ea.rms, eb.rms, ea.max, eb.max);
-    if (mode == Mode::direct) CHECK(fa < 1e-14 && ta < 1e-14, "direct: %.3g %.3g", fa, ta);
-    CHECK(fb < 1e-14, "%s: net force after correction %.3g", mode_name(mode), fb);
-    CHECK(tb < 1e-14, "%s: net torque after correction %.3g", mode_name(mode), tb);
+    if (mode == Mode::direct) CHECK_MSG(fa < 1e-14 && ta < 1e-14, "direct: %.3g %.3g", fa, ta);
+    CHECK_MSG(fb < 1e-14, "%s: net force after correction %.3g", mode_name(mode), fb);
+    CHECK_MSG(tb < 1e-14, "%s: net torque after correction %.3g", mode_name(mode), tb);
     if (mode != Mode::direct)
-      CHECK(std::fabs(eb.rms - ea.rms) < 0.01 * ea.rms, "%s: RMS error %.4g -> %.4g",
-            mode_name(mode), ea.rms, eb.rms);
+      CHECK_MSG(std::fabs(eb.rms - ea.rms) < 0.01 * ea.rms, "%s: RMS error %.4g -> %.4g",
+                mode_name(mode), ea.rms, eb.rms);
   }
 }
 
-struct Case {
-  const char *name;
-  std::function<void()> run;
-};
-
-const Case cases[] = {
+const RubbleTest::Case cases[] = {
     {"exact_theta0", exact_theta0},
     {"error_falls_with_theta", error_falls_with_theta},
     {"error_falls_with_order", error_falls_with_order},
@@ -449,22 +433,5 @@ const Case cases[] = {
 
 int main(int argc, char **argv)
 {
-  int ran = 0;
-  for (const Case &c : cases) {
-    bool selected = argc < 2;
-    for (int a = 1; a < argc; ++a) selected = selected || std::strcmp(argv[a], c.name) == 0;
-    if (!selected) continue;
-    const int before = failures;
-    std::printf("%s\n", c.name);
-    c.run();
-    std::printf("%s: %s\n", c.name, failures == before ? "ok" : "FAILED");
-    ++ran;
-  }
-  if (ran == 0) {
-    std::printf("no such case; cases:");
-    for (const Case &c : cases) std::printf(" %s", c.name);
-    std::printf("\n");
-    return 2;
-  }
-  return failures == 0 ? 0 : 1;
+  return RubbleTest::run_cases(cases, argc, argv);
 }

@@ -5,7 +5,8 @@ The tiny body (164 particles, prepared once on 1 rank), mu_S = beta = 0.5, cohes
 2.4 g/cc, spun up at 0.3 s/s from a start period close to its failure (2.6 h after a 200-s
 settle: the path is the same physics on every rank count, and it is short enough for 8 ranks on
 a laptop), run on each rank count to disruption. Prints, against 1 rank: the disruption period,
-alpha_1 along the period (RMS over the common periods, interpolated), and the wall time. What may
+alpha_1 along the path (RMS over the samples before either run releases the body; the
+prescribed period is the same function of the step on every rank count), and the wall time. What may
 differ is the order of the contact force sums (tests/test_ranks.py); over a whole path that
 round-off grows where the body slides, so the figures measure how far it carries. Nothing is
 asserted; docs/accuracy.md ("MPI ranks") holds the figures.
@@ -43,20 +44,22 @@ def main() -> int:
         s = spinup.run_spinup(work / f"np{p}", "tiny", work / "bodies", PATH, nprocs=p,
                               log=lambda *x, **k: None)
         th = spinup.read_path(work / f"np{p}")
-        rows[p] = dict(T_d=s["T_disruption_s"], steps=s["steps"], T=np.asarray(th["T"]),
-                       a1=np.asarray(th["alpha1"]), wall=time.time() - t0)
+        rows[p] = dict(T_d=s["T_disruption_s"], steps=s["steps"], step=np.asarray(th["Step"]),
+                       released=np.asarray(th["released"]), a1=np.asarray(th["alpha1"]),
+                       wall=time.time() - t0)
         print(f"{p} ranks: disruption at {rows[p]['T_d']:.1f} s after {rows[p]['steps']} steps "
               f"({rows[p]['wall']:.0f} s)", flush=True)
     ref = rows[1]
-    print("\n| ranks | disruption period (s) | against 1 rank | alpha_1(T) RMS against 1 rank "
+    print("\n| ranks | disruption period (s) | against 1 rank | alpha_1 RMS against 1 rank "
           "| largest alpha_1 difference | steps | wall (s) |\n|---:|---:|---:|---:|---:|---:|---:|")
     for p in ranks:
         r = rows[p]
-        # alpha_1 at the same periods (the path's T falls monotonically after the settle)
-        lo = max(r["T"].min(), ref["T"].min())
-        sel = ref["T"] >= lo
-        a1 = np.interp(ref["T"][sel][::-1], r["T"][::-1], r["a1"][::-1])[::-1]
-        d = a1 - ref["a1"][sel]
+        # alpha_1 at the same steps (the prescribed period is the same function of the step on
+        # every rank count) while neither run has released the body
+        n = min(len(r["step"]), len(ref["step"]))
+        assert np.array_equal(r["step"][:n], ref["step"][:n])
+        held = (r["released"][:n] < 0.5) & (ref["released"][:n] < 0.5)
+        d = r["a1"][:n][held] - ref["a1"][:n][held]
         print(f"| {p} | {r['T_d']:.1f} | {r['T_d'] - ref['T_d']:+.1f} s "
               f"({(r['T_d'] - ref['T_d']) / ref['T_d']:+.2%}) | {np.sqrt(np.mean(d ** 2)):.1e} "
               f"| {np.abs(d).max():.1e} | {r['steps']} | {r['wall']:.0f} |")

@@ -594,7 +594,8 @@ def test_collect_spinup_study_columns_figures_and_holsapple_periods(tmp_path):
                                 T_disruption_h=1.9 * math.sqrt(2400 / rho), I1=i1,
                                 sqrtJ2=theory.dp_slope(35.0) * i1, rho_bulk_hull=0.6 * rho * 1.375,
                                 eta_B_radical=0.59, eta_B_standard=0.58,
-                                largest_fragment_fraction=0.7, n_fragments_10=3))
+                                largest_fragment_fraction=0.7, n_fragments_10=3,
+                                fragment_mass_fractions=[0.7, 0.2, 0.05, 0.05][: 2 + int(c > 0)]))
     sweep.write_json_atomic(tmp_path / "sweep.json", dict(kind="spinup", runner=None,
                                                           preset="low", cases=cases))
     for case, r in zip(cases, results):
@@ -612,7 +613,7 @@ def test_collect_spinup_study_columns_figures_and_holsapple_periods(tmp_path):
     assert cohesionless["T_H@2.4"] == pytest.approx(2 * math.pi / w / 3600.0, rel=1e-9)
     table = (tmp_path / "spinup_cases.md").read_text()
     assert "| 1.980 |" in table and "| 0.590 / 0.580 |" in table and "| 0.700 | 3 |" in table
-    for name in ("spinup_Tc_cohesion.png", "spinup_density_scaling.png"):
+    for name in ("spinup_Tc_cohesion.png", "spinup_density_scaling.png", "spinup_fragments.png"):
         assert (tmp_path / name).stat().st_size > 5000, name
 
 

@@ -371,6 +371,40 @@ def _write_spinup_figures(outdir: Path, results: List[dict]) -> None:
                      fontsize=9)
         fig.tight_layout()
         fig.savefig(outdir / name, dpi=120)
+    _write_fragment_figure(outdir, coh)
+
+
+def _write_fragment_figure(outdir: Path, cases: List[dict]) -> None:
+    """How the bodies came apart (``spinup_fragments.png``): for each case of the cohesion series
+    (mu_S = beta = 0.5), the cumulative distribution of its fragments' masses after disruption,
+    N(>= m) against m / M (friends-of-friends, the path's last frame; the case's
+    ``fragment_mass_fractions``), one curve per cohesion, one panel per bulk density. A body
+    that sheds has one fragment near m / M = 1 and a tail of small ones; one that splits has
+    several of comparable mass."""
+    from matplotlib.figure import Figure
+
+    cases = [r for r in cases if r["result"].get("fragment_mass_fractions")]
+    if not cases:
+        return
+    dens = sorted({r["params"]["rho_bulk"] for r in cases})
+    fig = Figure(figsize=(max(5.6, 4.4 * len(dens)), 4.0))
+    axes = np.atleast_1d(fig.subplots(1, len(dens)))
+    for ax, rho in zip(axes, dens):
+        for r in sorted((r for r in cases if r["params"]["rho_bulk"] == rho),
+                        key=lambda r: r["params"]["c"]):
+            m = np.sort(np.asarray(r["result"]["fragment_mass_fractions"], float))[::-1]
+            ax.step(m, np.arange(1, len(m) + 1), where="post",
+                    label=f"c = {r['params']['c']:g} Pa ({len(m)} fragments)")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("fragment mass / body mass m / M")
+        ax.set_ylabel("number of fragments of mass >= m")
+        ax.set_title(f"mu_S = beta = 0.5, rho_B {rho / 1e3:g} g/cc", fontsize=9)
+        ax.legend(fontsize=6)
+    fig.suptitle("fragments after disruption (friends-of-friends, last frame of the path)",
+                 fontsize=8)
+    fig.tight_layout()
+    fig.savefig(outdir / "spinup_fragments.png", dpi=120)
 
 
 def _cohesive_failure_points(results: List[dict]) -> List[dict]:

@@ -110,15 +110,20 @@ def _rel(a, b, key):
 
 @pytest.mark.parametrize("nprocs", RANKS)
 def test_triaxial_on_many_ranks_agrees_with_one(tiny_triaxial, nprocs):
-    """The consolidation to round-off, the shear to the specimen's own sensitivity.
+    """The compaction and consolidation to round-off, the start of the shear to round-off
+    amplified, the whole shear to the specimen's own sensitivity.
 
-    Measured on this specimen (1 rank): the shear started from the same consolidated state with
-    the strain rate changed by 1e-9 stays within 2e-8 of the deviator; changed by 1e-7 (the size
-    of the differences the consolidation leaves between rank counts) it jumps to 1e-3 late in
-    the shear, where a contact on the verge of slipping (slip reset clears its spring) or of
-    opening goes the other way. The rank counts show the same pattern (~1e-7 at the end of the
-    consolidation, 1e-6 to 5e-3 at the end of the shear), so the first half of the shear is
-    held to 1e-4 and the whole to 2e-2, ten times the measured jump."""
+    Measured on this specimen (the study's preparation, compacted with contact friction) on
+    1 rank: the test repeated with the strain rate changed by 1e-7 (the size of the differences
+    the consolidation leaves between rank counts) differs in the deviator by ~1e-7 of its
+    largest value over the first tenth of the shear, 1e-5 to 1e-3 in the middle and up to 1.8e-2
+    at the end, the mean deviator over the shear by 1e-3: one contact on the verge of slipping
+    (slip reset clears its spring) or of opening goes the other way, and the next ones follow.
+    The rank counts show the same growth (3 and 4 ranks: 2e-7 over the first tenth, 1.3e-2 at
+    most, the mean 1.1e-3; 8 ranks: 8e-6, 2.0e-2, 7e-4). So the first tenth of the shear
+    is held to 1e-4, every point to 5e-2 and the mean to 1e-2; a force lost or doubled at a cut
+    or a reduction over one rank would already show in the compaction and the consolidation,
+    held to 1e-9 and 1e-5."""
     ref, got = tiny_triaxial[1], tiny_triaxial[nprocs]
     assert len(ref) == len(got) == 3            # compaction, consolidation, shear
     for k, tol in ((0, 1e-9), (1, 1e-5)):
@@ -126,15 +131,16 @@ def test_triaxial_on_many_ranks_agrees_with_one(tiny_triaxial, nprocs):
         for key in ("v_sigma1", "v_sigma2", "v_sigma3", "v_eps_v"):
             assert _rel(ref[k], got[k], key).max() < tol, (k, key)
     a, b = ref[2], got[2]
-    assert np.array_equal(a["Step"], b["Step"]) and len(a["Step"]) > 20
+    assert np.array_equal(a["Step"], b["Step"]) and len(a["Step"]) > 50
     q_a = np.asarray(a["v_sigma1"]) - np.asarray(a["v_sigma3"])
     q_b = np.asarray(b["v_sigma1"]) - np.asarray(b["v_sigma3"])
     scale = np.abs(q_a).max()
     assert scale > 1e4       # the deviator rose (a real shear, not a specimen at rest)
     dq = np.abs(q_b - q_a) / scale
-    half = len(dq) // 2
-    print(f"{nprocs} ranks: |dq|/q_max {dq[:half].max():.1e} (first half of the shear), "
-          f"{dq.max():.1e} (whole)")
-    assert dq[:half].max() < 1e-4 and dq.max() < 2e-2
+    tenth = len(dq) // 10
+    mean = abs(q_b.mean() - q_a.mean()) / q_a.mean()
+    print(f"{nprocs} ranks: |dq|/q_max {dq[:tenth].max():.1e} (first tenth of the shear), "
+          f"{dq.max():.1e} (whole); mean deviator {mean:.1e}")
+    assert dq[:tenth].max() < 1e-4 and dq.max() < 5e-2 and mean < 1e-2
     np.testing.assert_allclose(b["v_eps1"], a["v_eps1"], rtol=0,
                                atol=1e-12 * np.abs(a["v_eps1"]).max())

@@ -7,8 +7,10 @@ import csv
 import json
 import math
 import os
+import shutil
 import subprocess
 import sys
+import tarfile
 import time
 from pathlib import Path
 
@@ -666,3 +668,137 @@ def test_publish_copies_the_record_with_compact_curves_and_collects_it(tmp_path)
     assert (sweep.result_path(dest, cases[0]).parent / "curve.csv.gz").read_bytes() == first
     assert (dest / "triaxial_table.md").read_text() == (sweep.collect(src) and
                                                        (src / "triaxial_table.md").read_text())
+
+
+@pytest.mark.unit
+def test_publish_carries_the_body_and_a_resumed_record_runs_on_it(tmp_path):
+    """publish writes each prepared body as body.data.gz (same bytes on every publish) and
+    bodies.load_report, on the record copied elsewhere, restores body.data bit for bit, so
+    the resumed sweep uses the cached body instead of preparing another."""
+    from rubble import bodies
+
+    src, dest = tmp_path / "sw", tmp_path / "record"
+    sweep.write_json_atomic(src / "sweep.json", dict(kind="spinup", runner=None, preset="low",
+                                                     cases=[]))
+    body = src / "bodies" / "low"
+    body.mkdir(parents=True)
+    lines = "".join(f"{i} 1 {i * 0.5:.6f} 0 0 30.0 1.0\n" for i in range(1, 2001))
+    (body / "body.data").write_text("fake body\n\n" + lines)
+    rep = dict(n=2000, preset="low", seed=1, eta_B=0.59, r_min=15.0, r_max=45.0,
+               semi_axis_a=530.0, kn_factor=2.0, a1=1060.0, a2=1060.0, a3=954.0)
+    (body / "report.json").write_text(json.dumps(rep))
+    sweep.publish(src, dest)
+    packed = dest / "bodies" / "low" / "body.data.gz"
+    assert packed.is_file() and packed.stat().st_size < (body / "body.data").stat().st_size / 3
+    assert not (dest / "bodies" / "low" / "body.data").exists()
+    first = packed.read_bytes()
+    time.sleep(1.1)
+    sweep.publish(src, dest)
+    assert packed.read_bytes() == first
+    # the record, copied to a new place, is a cached body again
+    resumed = tmp_path / "resumed"
+    shutil.copytree(dest, resumed)
+    assert bodies.load_report(resumed / "bodies", "low") == rep
+    assert (resumed / "bodies" / "low" / "body.data").read_bytes() == \
+        (body / "body.data").read_bytes()
+    assert bodies.params_current(resumed / "bodies" / "low" / "params.in")
+
+
+@pytest.mark.unit
+def test_park_replays_the_bisection_and_keeps_the_restarts_the_holds_need():
+    """replay_bracket, given the verdicts of the first k holds of CriticalPeriod, returns the
+    bracket the bisection had after them; _keep_restarts keeps the restart at or next above the
+    bracket's stable end and spreads the rest over the bracket, at most `keep`."""
+    from rubble.analysis.critical import CriticalPeriod
+    from rubble.drivers.sweep.park import _keep_restarts, replay_bracket
+
+    T_true = 8123.4
+    cp = CriticalPeriod(tol=60.0, check_bracket=False).compute(lambda T: T < T_true,
+                                                              7000.0, 14400.0)
+    ladder = cp.ladder
+    assert len(ladder) >= 5
+    for k in range(len(ladder) + 1):
+        lo, hi = replay_bracket(7000.0, 14400.0, dict(ladder[:k]), 60.0)
+        # the bracket after k holds, rebuilt from the ladder itself
+        want_lo = max([7000.0] + [T for T, c in ladder[:k] if c])
+        want_hi = min([14400.0] + [T for T, c in ladder[:k] if not c])
+        assert (lo, hi) == (want_lo, want_hi)
+    assert replay_bracket(7000.0, 14400.0, dict(ladder), 60.0) == cp.bracket
+    periods = [(14400.0 - 50.0 * j, 1000 * j, f"spin.{1000 * j}.rst") for j in range(140)]
+    kept = _keep_restarts(periods, 7800.0, 9000.0, keep=4)
+    Ts = sorted(T for T, _, _ in kept)
+    assert len(kept) == 4 and Ts[-1] == 9000.0 and Ts[0] >= 7800.0
+    assert all(7800.0 <= T <= 9000.0 for T in Ts) and len(set(Ts)) == 4
+    # holds start from above: a stable end between two files keeps the one next above it
+    kept = _keep_restarts(periods, 7800.0, 8975.0, keep=3)
+    assert max(T for T, _, _ in kept) == 9000.0
+    # few enough files in the bracket: all of them
+    assert len(_keep_restarts(periods, 8800.0, 9000.0, keep=10)) == 5
+
+
+@pytest.mark.lammps
+@pytest.mark.slow
+def test_a_parked_spinup_case_goes_on_elsewhere_to_the_same_critical_period(tmp_path):
+    """A case killed in the middle of its path, published (its state parked in the record,
+    the body as body.data.gz), continued from a copy of the record at another place, killed
+    again in the middle of a hold, parked again and finished from a third copy reaches the
+    same T_c, bracket, ladder and disruption period, to the last digit, as the case run
+    without interruption; parked with one restart file only, it reaches T_c within the
+    bisection's tolerance twice (a verdict near T_c may go the other way)."""
+    from rubble.drivers.sweep import park as P
+
+    g = {"kind": "spinup",
+         "grid": {"mu_s": [0.5], "beta": [0.5], "c": [0.0], "rho_bulk": [2400.0],
+                  "rho_p": [3300.0]}}
+    (tmp_path / "g.json").write_text(json.dumps(g))
+    cid = sweep.case_id(sweep.load_grid(tmp_path / "g.json")["cases"][0])
+
+    def args(out):
+        return ["sweep", "run", "--grid", str(tmp_path / "g.json"), "--preset", "test",
+                "--outdir", str(out), "-np", "1", "--quiet"]
+
+    def result(out):
+        return json.loads((out / "cases" / cid / "result.json").read_text())["result"]
+
+    ref = tmp_path / "ref"
+    r = rubble_cli(args(ref), tmp_path)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    want = result(ref)
+    here = tmp_path / "here"
+    shutil.copytree(ref / "bodies", here / "bodies")
+    assert _run_until(args(here), tmp_path,
+                      lambda: _pieces_running(here / "cases" / cid / "path", 2))
+    sweep.publish(here, tmp_path / "rec1", keep_restarts=1000)
+    parked = tmp_path / "rec1" / "cases" / cid / P.PARKED
+    assert parked.is_file() and not (tmp_path / "rec1" / "cases" / cid / "path").exists()
+    assert (tmp_path / "rec1" / "bodies" / "tiny" / "body.data.gz").is_file()
+    there = tmp_path / "there"
+    shutil.copytree(tmp_path / "rec1", there)
+
+    def second_hold_running():
+        return sum(_pieces_running(h, 1) or (h / "hold.json").is_file()
+                   for h in (there / "cases" / cid / "path").glob("hold_*")) >= 2 and \
+            any(_pieces_running(h, 1) for h in (there / "cases" / cid / "path").glob("hold_*"))
+
+    assert _run_until(args(there), tmp_path, second_hold_running)
+    log = (there / "cases" / cid / "path" / "log.lammps").read_text()
+    assert log.count("Reading data file") == 1      # the path went on, it did not start again
+    for keep, name in ((1000, "rec2"), (1, "rec3")):
+        sweep.publish(there, tmp_path / name, keep_restarts=keep)
+        again = tmp_path / f"{name}_run"
+        shutil.copytree(tmp_path / name, again)
+        r = rubble_cli(args(again), tmp_path)
+        assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+        got = result(again)
+        with tarfile.open(tmp_path / name / "cases" / cid / P.PARKED) as tar:
+            spins = [m for m in tar.getnames() if m.startswith("path/restart/spin.")]
+        if keep == 1000:
+            for k in ("T_c_s", "bracket", "ladder", "T_disruption_h", "I1", "sqrtJ2"):
+                assert got[k] == want[k], k
+        else:
+            assert len(spins) == 1
+            assert got["T_disruption_h"] == want["T_disruption_h"]
+            assert abs(got["T_c_s"] - want["T_c_s"]) <= 2 * sweep.SPINUP_PRESETS["test"].tol
+    # a finished case leaves no parked state in its record
+    sweep.publish(again, tmp_path / "rec3")
+    assert not (tmp_path / "rec3" / "cases" / cid / P.PARKED).exists()

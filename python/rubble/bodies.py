@@ -578,11 +578,24 @@ def _powerlaw_moment(r_min: float, r_max: float, k: int, index: float = -3.0) ->
 def load_report(outdir: os.PathLike | str, preset: str) -> Optional[dict]:
     """The report of a prepared body, or None when it has not been prepared.
 
+    A folder with ``body.data.gz`` instead of ``body.data`` (a published record) has its body
+    decompressed in place first.
+
     A ``params.in`` without the rules of this version of :mod:`rubble.physics` (written by an
     older rubble) is rewritten from the report; the body itself is unchanged.
     """
     d = Path(outdir) / preset
     f = d / "report.json"
+    packed = d / "body.data.gz"
+    if f.is_file() and not (d / "body.data").is_file() and packed.is_file():
+        # a published record (rubble sweep publish) carries its body compressed
+        import gzip
+        import shutil
+
+        tmp = d / ".body.data.tmp"
+        with gzip.open(packed, "rb") as src, open(tmp, "wb") as dst:
+            shutil.copyfileobj(src, dst)
+        tmp.replace(d / "body.data")
     if not f.is_file() or not (d / "body.data").is_file():
         return None
     rep = json.loads(f.read_text())

@@ -404,9 +404,13 @@ def cmd_sweep_collect(args) -> int:
 def cmd_sweep_publish(args) -> int:
     from .drivers import sweep
 
-    agg = sweep.publish(Path(args.outdir), Path(args.to))
+    if args.keep_restarts < 1:
+        raise UserError(f"--keep-restarts {args.keep_restarts}: give at least 1")
+    agg = sweep.publish(Path(args.outdir), Path(args.to), keep_restarts=args.keep_restarts)
     print(f"{agg['n_results']} of {agg['n_cases']} cases copied to {args.to} and collected "
           f"there ({agg['kind']}_table.md, {agg['kind']}_table.csv, figures)")
+    for f in sorted(Path(args.to).glob("cases/*/parked.tar.gz")):
+        print(f"parked (unfinished, resumes from it): {f} ({f.stat().st_size / 1e6:.1f} MB)")
     return 0
 
 
@@ -499,6 +503,10 @@ def add_sweep(sub) -> None:
                             "--to docs/results/paper_triaxial_study")
     q.add_argument("--outdir", required=True, help="the sweep's directory")
     q.add_argument("--to", required=True, help="the record's folder (created)")
+    q.add_argument("--keep-restarts", type=int, default=4, metavar="K",
+                   help="an unfinished spin-up case is parked in the record with at most K of "
+                        "its path's restart files, those its remaining holds can start from "
+                        "(default 4; docs/spinup.md section 3c)")
     q.set_defaults(func=cmd_sweep_publish)
 
 

@@ -299,6 +299,18 @@ def hold_dir(rundir: Path, T_hold: float) -> Path:
     return Path(rundir) / f"hold_{T_hold:.1f}"
 
 
+# the variables of a hold that name the restart file it starts from (and follow from it)
+HOLD_START_KEYS = ("restart_from", "T_start", "t_max")
+
+
+def _hold_key(rec: Mapping) -> dict:
+    """What identifies a hold's verdict: its variables but those of :data:`HOLD_START_KEYS`,
+    the hold time, the creep threshold, the ranks."""
+    v = {k: x for k, x in (rec.get("variables") or {}).items() if k not in HOLD_START_KEYS}
+    return dict(variables=v, hold_time=rec.get("hold_time"), rtol=rec.get("rtol"),
+                nprocs=rec.get("nprocs"))
+
+
 def hold(rundir: Path, T_hold: float, hold_time: float, nprocs: int = 1,
          variables: Optional[Mapping[str, object]] = None, rtol: float = 2e-3,
          log=print, segment: int = SEGMENT_STEPS, name: Optional[str] = None) -> bool:
@@ -335,7 +347,9 @@ def hold(rundir: Path, T_hold: float, hold_time: float, nprocs: int = 1,
                rtol=float(rtol), nprocs=nprocs)
     if verdict.is_file():
         rec = json.loads(verdict.read_text())
-        if {k: rec.get(k) for k in key} == key:
+        # the same hold, whichever restart file of the path it started from (a parked case
+        # may keep only some of them: rubble.drivers.sweep.park)
+        if _hold_key(rec) == _hold_key(key):
             return bool(rec["creeps"])
     log(f"[critical] hold at T = {T_hold:.1f} s from step {step} (T = {T_k:.1f} s) for "
         f"{hold_time:.0f} s")

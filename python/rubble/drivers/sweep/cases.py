@@ -153,6 +153,11 @@ def spinup_case(params: dict, preset: str, workdir: Path, nprocs: int) -> dict:
     # optional grid keys for the gravity solver (inputs/spinup/in.spinup variables)
     v.update({k: params[k] for k in SPINUP_SOLVER_KEYS if k in params})
     pdir = Path(workdir) / "path"
+    # a case parked on another machine (rubble sweep publish) goes on from its packed state
+    from .park import unpark
+
+    if unpark(Path(workdir)):
+        print(f"[sweep] {workdir}: unpacked the parked state of the case", flush=True)
     path = S.run_spinup(pdir, sp.body, bodies_dir, v, nprocs=nprocs, segment=sp.segment)
     if not path.get("released"):
         raise RuntimeError(f"the body did not disrupt on the path (alpha1 {path['alpha1_end']})")
@@ -164,7 +169,8 @@ def spinup_case(params: dict, preset: str, workdir: Path, nprocs: int) -> dict:
         return holds[T]
 
     # the stable end of the bracket: the longest period with a restart file on the path
-    T_stable = S.longest_restart_period(pdir)
+    # (recorded by park: thinning the restart files there may have dropped the longest)
+    T_stable = path.get("T_stable_s") or S.longest_restart_period(pdir)
     cp = CriticalPeriod(tol=sp.tol, check_bracket=False).compute(creeps, T_d, T_stable)
     out = dict(T_c=cp.T_c / 3600.0, T_c_s=cp.T_c, T_disruption_h=T_d / 3600.0,
                bracket=[float(x) for x in cp.bracket], ladder=[list(x) for x in cp.ladder],

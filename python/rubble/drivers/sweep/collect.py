@@ -147,7 +147,7 @@ PUBLISHED_CURVE_COLUMNS = ("step", "eps1", "eps_v", "sigma1", "sigma2", "sigma3"
 PUBLISHED_CURVE_ROWS = 800
 
 
-def publish(outdir: Path, dest: Path) -> dict:
+def publish(outdir: Path, dest: Path, keep_restarts: int = 4) -> dict:
     """Copy a sweep's record into ``dest`` (a folder of docs/results) and collect it there.
 
     The record is what a reader needs to rebuild the tables and figures and what the same sweep
@@ -155,7 +155,11 @@ def publish(outdir: Path, dest: Path) -> dict:
     triaxial case: the columns of :data:`PUBLISHED_CURVE_COLUMNS`, every sample of the dense
     start of the shear stage and at most :data:`PUBLISHED_CURVE_ROWS` of the rest, 8 digits), the
     prepared bodies' and specimens' reports (their statistics; the theory figure takes the body's
-    shape from its report). Returns :func:`collect` of ``dest``.
+    shape from its report) and each body's ``body.data`` as ``body.data.gz`` (the same body for a
+    resumed record), and for each unfinished spin-up case that has started its path, its
+    resume state as ``cases/<id>/parked.tar.gz`` (:mod:`.park`: at most ``keep_restarts`` of the
+    path's restart files; removed once the case has finished). Returns :func:`collect` of
+    ``dest``.
     """
     import gzip
     import io
@@ -190,6 +194,25 @@ def publish(outdir: Path, dest: Path) -> dict:
                     io.TextIOWrapper(gz) as fh:
                 fh.write(",".join(cols) + "\n")
                 np.savetxt(fh, data, delimiter=",", fmt="%.8g")
+    # the unfinished spin-up cases that have started, to go on elsewhere (sweep run unparks)
+    from .park import PARKED, park
+
+    for c in meta["cases"] if meta.get("kind") == "spinup" else []:
+        out = result_path(dest, c).parent / PARKED
+        if result_path(outdir, c).exists():
+            out.unlink(missing_ok=True)
+            continue
+        preset = SPINUP_PRESETS.get(meta.get("preset"))
+        if preset is not None:
+            park(result_path(outdir, c).parent, out, tol=preset.tol, keep=keep_restarts)
+    # the prepared bodies themselves (hours at the paper preset), so that a record resumed on
+    # another machine runs on the same body; bodies.load_report decompresses them
+    for f in sorted((outdir / "bodies").glob("*/body.data")) if (outdir / "bodies").is_dir() else []:
+        target = dest / "bodies" / f.parent.name / "body.data.gz"
+        target.parent.mkdir(parents=True, exist_ok=True)
+        with open(f, "rb") as src, open(target, "wb") as raw, \
+                gzip.GzipFile(fileobj=raw, mode="wb", filename="", mtime=0) as gz:
+            shutil.copyfileobj(src, gz)
     for sub in ("bodies", "specimens"):
         for f in sorted((outdir / sub).rglob("*.json")) if (outdir / sub).is_dir() else []:
             target = dest / sub / f.relative_to(outdir / sub)

@@ -1,0 +1,205 @@
+"""Carry an unfinished spin-up case to another machine: ``parked.tar.gz`` in its record.
+
+A paper-resolution case runs for longer than one job (or one session on a machine that does not
+keep its disk). Its own restart files let it resume where it was killed on the same disk
+(:func:`rubble.drivers.spinup.run_segments`); :func:`park` packs what the case needs to resume
+elsewhere into one file of its record, and :func:`unpark` puts it back in place before the case
+runs again. What is packed, from ``<case>/path``:
+
+- the manifests and records: ``segments.json``, ``summary.json`` (a finished path), the path's
+  whole thermo record ``log.lammps`` (the periods of its restart files are read from it);
+- the last frame of ``atoms.dump`` and ``contacts.dump`` (what the case reads of them: the
+  fragments after disruption), with the manifest's sizes set to the cut files;
+- the restart file the next piece of an unfinished path starts from;
+- of the path's restart files (``restart/spin.*.rst``, from which the holds start), those the
+  remaining holds can start from: the bisection of T_c is replayed from the finished holds'
+  verdicts to its present bracket (lo, hi], and the restart files with a period in [lo, hi'] are
+  kept, hi' the shortest restart period >= hi, thinned to at most ``keep`` spread evenly over
+  that range; the longest period of the path (the stable end of the first bracket) is recorded
+  as ``T_stable_s`` in the parked ``summary.json``, since thinning may drop its file;
+- every finished hold: ``hold.json``, its thermo record and the last frame of its dumps (the RVE
+  stresses of the critical state are read from the last stable hold). An unfinished hold is
+  left out and runs again from its start.
+
+A hold whose period has no restart file left next above it starts from the next one above that
+and spins down to its period at the path's rate (:func:`rubble.drivers.spinup.hold`), as every
+hold does from its own restart file: the same procedure, a few more steps. With every restart it
+needs kept (``keep`` at least the number in the range), the resumed case computes the very same
+steps as an uninterrupted one. Absolute paths in the JSON records (the body, the restart files)
+name the sweep's output directory of the machine that parked; :func:`unpark` rewrites them to
+the new one.
+"""
+
+from __future__ import annotations
+
+import gzip
+import io
+import json
+import math
+import shutil
+import tarfile
+from pathlib import Path
+from typing import Dict, List, Optional
+
+PARKED = "parked.tar.gz"
+ROOT_FILE = "parked.json"
+
+__all__ = ["PARKED", "park", "unpark", "cut_to_last_frame", "replay_bracket"]
+
+
+def cut_to_last_frame(path: Path) -> bytes:
+    """The last frame of a LAMMPS text dump (the bytes from its last ``ITEM: TIMESTEP``)."""
+    data = Path(path).read_bytes()
+    k = data.rfind(b"ITEM: TIMESTEP")
+    return data[k:] if k >= 0 else b""
+
+
+def replay_bracket(T_creep: float, T_stable: float, verdicts: Dict[float, bool],
+                   tol: float) -> tuple:
+    """The bracket (lo, hi) the bisection of :class:`rubble.analysis.critical.CriticalPeriod`
+    has reached with the holds in ``verdicts`` (period -> creeps): the same midpoints in the
+    same order, stopped at the first one not yet held (or at the tolerance)."""
+    lo, hi = float(T_creep), float(T_stable)
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        hit = [c for T, c in verdicts.items() if math.isclose(T, mid, rel_tol=0, abs_tol=1e-6)]
+        if not hit:
+            break
+        if hit[0]:
+            lo = mid
+        else:
+            hi = mid
+    return lo, hi
+
+
+def _keep_restarts(periods: List[tuple], lo: float, hi: float, keep: int) -> List[tuple]:
+    """Of ``(T, step, file)`` (unreleased restarts of the path), those in [lo, hi'] with hi' the
+    shortest period >= hi, at most ``keep`` of them spread evenly over the range (hi' always)."""
+    above = [p for p in periods if p[0] >= hi]
+    top = min(above)[0] if above else max(p[0] for p in periods)
+    cand = sorted((p for p in periods if lo <= p[0] <= top), reverse=True)
+    if len(cand) <= keep:
+        return cand
+    chosen = {cand[0][1]: cand[0]}
+    for j in range(1, keep):
+        target = top - j * (top - lo) / (keep - 1) if keep > 1 else top
+        # the nearest file at or above the target period (holds start from above)
+        at = [p for p in cand if p[0] >= target and p[1] not in chosen]
+        if at:
+            p = min(at)
+            chosen[p[1]] = p
+    return sorted(chosen.values(), reverse=True)
+
+
+def _add(tar: tarfile.TarFile, name: str, data: bytes) -> None:
+    info = tarfile.TarInfo(name)
+    info.size = len(data)
+    info.mtime = 0
+    info.mode = 0o644
+    tar.addfile(info, io.BytesIO(data))
+
+
+def _add_run(tar: tarfile.TarFile, rundir: Path, prefix: str, man_extra: Optional[dict] = None,
+             summary_extra: Optional[dict] = None) -> None:
+    """A run directory's records, thermo and last dump frames (manifest sizes set to them)."""
+    from .. import spinup as S
+
+    sizes = {}
+    for name in S.PIECE_FILES:
+        f = rundir / name
+        if not f.is_file():
+            continue
+        data = f.read_bytes() if name.endswith(".lammps") else cut_to_last_frame(f)
+        sizes[name] = len(data)
+        _add(tar, f"{prefix}/{name}", data)
+    man_path = rundir / S.MANIFEST
+    if man_path.is_file():
+        man = json.loads(man_path.read_text())
+        if man.get("finished"):
+            man["final_sizes"] = sizes
+        elif man["pieces"]:
+            man["pieces"][-1]["sizes"] = sizes
+        man.update(man_extra or {})
+        _add(tar, f"{prefix}/{S.MANIFEST}", json.dumps(man, indent=2).encode())
+    for name in ("summary.json", "hold.json"):
+        f = rundir / name
+        if f.is_file():
+            rec = json.loads(f.read_text())
+            if name == "summary.json":
+                rec.update(summary_extra or {})
+            _add(tar, f"{prefix}/{name}", json.dumps(rec, indent=2).encode())
+
+
+def park(case_dir: Path, dest: Path, tol: float, keep: int = 4) -> Optional[dict]:
+    """Pack the resume state of the unfinished spin-up case in ``case_dir`` into ``dest``
+    (a ``.tar.gz``; the same state packs to the same bytes). Returns what was packed (restart
+    periods kept, bracket, sizes), or None when the case has not started its path."""
+    from .. import spinup as S
+
+    case_dir, dest = Path(case_dir), Path(dest)
+    pdir = case_dir / "path"
+    man_path = pdir / S.MANIFEST
+    if not man_path.is_file() or not (pdir / "log.lammps").is_file():
+        return None
+    man = json.loads(man_path.read_text())
+    summ = json.loads((pdir / "summary.json").read_text()) if (pdir / "summary.json").is_file() \
+        else None
+    periods = [(T, step, f) for T, step, f, released in S.restart_periods(pdir) if not released]
+    holds = {}
+    for h in sorted(pdir.glob("hold_*/hold.json")):
+        rec = json.loads(h.read_text())
+        holds[float(rec["T_hold"])] = (bool(rec["creeps"]), h.parent)
+    T_stable = (summ or {}).get("T_stable_s") or (max(p[0] for p in periods) if periods else None)
+    if summ is not None and summ.get("released") and T_stable:
+        lo, hi = replay_bracket(summ["T_disruption_s"], T_stable,
+                                {T: c for T, (c, _) in holds.items()}, tol)
+    else:     # the path goes on: every period above its present one may be held
+        lo = min(p[0] for p in periods) if periods else 0.0
+        hi = T_stable or math.inf
+    kept = _keep_restarts(periods, lo, hi, keep) if periods else []
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dest.with_name(f".{dest.name}.tmp")
+    with open(tmp, "wb") as raw, \
+            gzip.GzipFile(fileobj=raw, mode="wb", filename="", mtime=0) as gz, \
+            tarfile.open(fileobj=gz, mode="w", format=tarfile.PAX_FORMAT) as tar:
+        _add(tar, ROOT_FILE, json.dumps(dict(root=str(case_dir.resolve().parents[1])),
+                                        indent=1).encode())
+        _add_run(tar, pdir, "path",
+                 summary_extra=dict(T_stable_s=T_stable) if summ is not None else None)
+        if not man.get("finished") and man["pieces"]:
+            seg = man["pieces"][-1]["restart"]
+            _add(tar, f"path/{seg}", (pdir / seg).read_bytes())
+        for _T, _step, f in sorted(kept):
+            _add(tar, f"path/restart/{f.name}", f.read_bytes())
+        for _T, (_creeps, hdir) in sorted(holds.items()):
+            _add_run(tar, hdir, f"path/{hdir.name}")
+    tmp.replace(dest)
+    return dict(bracket=[lo, hi], restart_periods=[T for T, _, _ in sorted(kept)],
+                holds=len(holds), path_finished=bool(man.get("finished")),
+                bytes=dest.stat().st_size)
+
+
+def unpark(case_dir: Path, src: Optional[Path] = None) -> bool:
+    """Unpack ``parked.tar.gz`` (or ``src``) into ``case_dir`` unless the case's path is there
+    already; the records' absolute paths are rewritten from the parking machine's output
+    directory to this one. Returns True when it unpacked."""
+    case_dir = Path(case_dir)
+    src = Path(src) if src else case_dir / PARKED
+    if not src.is_file() or (case_dir / "path").exists():
+        return False
+    new_root = str(case_dir.resolve().parents[1])
+    tmp = case_dir / ".unpark"
+    shutil.rmtree(tmp, ignore_errors=True)
+    with tarfile.open(src, "r:gz") as tar:
+        for m in tar.getmembers():
+            if not m.isfile() or m.name.startswith("/") or ".." in Path(m.name).parts:
+                raise ValueError(f"{src}: unexpected member {m.name}")
+        tar.extractall(tmp, **({"filter": "data"} if hasattr(tarfile, "data_filter") else {}))
+    old_root = json.loads((tmp / ROOT_FILE).read_text())["root"]
+    for f in (tmp / "path").rglob("*.json"):
+        text = f.read_text()
+        if old_root + "/" in text:
+            f.write_text(text.replace(old_root + "/", new_root + "/"))
+    (tmp / "path").replace(case_dir / "path")
+    shutil.rmtree(tmp)
+    return True

@@ -11,7 +11,8 @@ every particle has a few contacts) is run side by side, same positions and steps
   * pair gran/hooke/history
 
 and prints nanoseconds per atom-step of the pair computation (LAMMPS' own timer breakdown) and
-of the whole step, the ratios from this one run, 1 against 2 MPI ranks for rubble, and the bytes
+of the whole step, the ratios from this one run (rubble and gran/hooke/history also on 2 ranks;
+`--repeat R` interleaves R rounds of all the runs and prints medians), and the bytes
 of contact history per contact. This is a benchmark that prints figures, not a test.
 
     python bench/pair_rubble.py            # 20,000 particles
@@ -28,6 +29,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "python"))
 from rubble import runtime  # noqa: E402
@@ -189,6 +192,8 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="5,000 particles, 1,000 steps")
     ap.add_argument("-n", type=int, default=None, help="particles (default 20000, quick 5000)")
     ap.add_argument("--steps", type=int, default=None)
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="interleaved rounds of all the runs; medians are printed (default 1)")
     ap.add_argument("--workdir", default=None, help="keep the packing here (default: temp dir)")
     ap.add_argument("--instructions", action="store_true",
                     help="also count instructions per atom-step under callgrind (load-independent)")
@@ -200,30 +205,48 @@ def main(argv=None):
     t0 = time.time()
     data = make_packing(n, work)
     print(f"packing of {n} particles ready ({time.time() - t0:.0f} s): {data}")
-    rows = [bench(k, data, steps, work) for k in
-            ("rubble", "rubble-lean", "granular", "gran/hooke/history")]
-    rows.append(bench("rubble", data, steps, work, nprocs=2))
+    # interleaved rounds (each style once per round, 1 rank then 2), medians over the rounds:
+    # a load that comes and goes on a shared machine then shows as spread, not as a bias
+    plan = [(k, 1) for k in ("rubble", "rubble-lean", "granular", "gran/hooke/history")] + \
+        [("rubble", 2), ("gran/hooke/history", 2)]
+    runs = {key: [] for key in plan}
+    for _ in range(a.repeat):
+        for k, p in plan:
+            runs[(k, p)].append(bench(k, data, steps, work, nprocs=p))
+
+    def median_row(key):
+        rs = runs[key]
+        out = dict(rs[0])
+        for f in ("loop", "pair", "cpu"):
+            out[f] = float(np.median([r[f] for r in rs]))
+        out["pair_all"] = [r["pair"] for r in rs]
+        return out
+
+    rows = [median_row(key) for key in plan]
     ref = {r["kind"]: r for r in rows if r["nprocs"] == 1}
+    ghh_at = {r["nprocs"]: r for r in rows if r["kind"] == "gran/hooke/history"}
     print(f"\n{n} particles, {steps} steps, contacts per particle "
-          f"{ref['rubble']['contacts_per_atom']:.2f}")
+          f"{ref['rubble']['contacts_per_atom']:.2f}; medians of {a.repeat} interleaved round(s)")
     print(f"{'pair style':<34}{'ranks':>6}{'pair ns/atom-step':>19}{'step ns/atom-step':>19}"
-          f"{'pair / granular':>17}{'x CPU use':>11}{'/ g/h/h':>9}")
+          f"{'pair / granular':>17}{'x CPU use':>11}{'/ g/h/h':>9}{'/ g/h/h each round':>24}")
     for r in rows:
         ns_pair = r["pair"] / (r["atoms"] * r["steps"]) * 1e9 * r["nprocs"]
         ns_step = r["loop"] / (r["atoms"] * r["steps"]) * 1e9
         ratio = r["pair"] * r["nprocs"] / ref["granular"]["pair"]
         # on a shared machine: the pair time scaled by the loop's CPU share (LAMMPS' "% CPU
-        # use"), and its ratio to gran/hooke/history's, both less sensitive to other jobs
+        # use"), and its ratio to gran/hooke/history's on as many ranks, both less sensitive
+        # to other jobs
         ns_cpu = ns_pair * r["cpu"]
-        ghh = ref["gran/hooke/history"]
-        ghh_cpu = ghh["pair"] * ghh["cpu"] / (ghh["atoms"] * ghh["steps"]) * 1e9
+        ghh = ghh_at[r["nprocs"]]
+        ghh_cpu = ghh["pair"] * ghh["nprocs"] * ghh["cpu"] / (ghh["atoms"] * ghh["steps"]) * 1e9
+        each = " ".join(f"{x / y:.2f}" for x, y in zip(r["pair_all"], ghh["pair_all"]))
         label = {"rubble": "rubble (all five parts)", "rubble-lean": "rubble beta=0 c=0",
                  "granular": "granular hooke/linear_history/sds/sds",
                  "gran/hooke/history": "gran/hooke/history"}[r["kind"]]
         print(f"{label:<34}{r['nprocs']:>6}{ns_pair:>19.1f}{ns_step:>19.1f}{ratio:>17.2f}"
-              f"{ns_cpu:>11.1f}{ns_cpu / ghh_cpu:>9.2f}")
+              f"{ns_cpu:>11.1f}{ns_cpu / ghh_cpu:>9.2f}{each:>24}")
     r1 = ref["rubble"]
-    r2 = [r for r in rows if r["nprocs"] == 2][0]
+    r2 = [r for r in rows if r["nprocs"] == 2 and r["kind"] == "rubble"][0]
     print(f"\nrubble speed-up 2 ranks over 1 (loop time): {r1['loop'] / r2['loop']:.2f}x")
     print(f"rubble lean kernel / full kernel (pair time): {ref['rubble-lean']['pair'] / r1['pair']:.2f}")
     # each contact is stored by both of its atoms: partner id (tagint, 4 bytes with
@@ -231,7 +254,8 @@ def main(argv=None):
     print("history per contact: 2 copies x (4 + 10 x 8) bytes = 168 bytes "
           "(plus per-atom capacity slack, grown by 1.5x when an atom needs more)")
     print("(pair ns/atom-step for 2 ranks is rank-seconds: pair time x ranks; 'x CPU use' is that\n"
-          " times the run's CPU share, and '/ g/h/h' its ratio to gran/hooke/history's)")
+          " times the run's CPU share, and '/ g/h/h' its ratio to gran/hooke/history's on as many\n"
+          " ranks; the last column the plain pair-time ratio of each round)")
     if a.instructions:
         nsteps = 50
         print(f"\ninstructions per atom-step in the pair compute (callgrind, {nsteps} steps):")

@@ -85,8 +85,8 @@ test-oldest:
 	$(MAKE) test-fast LAMMPS=$(LAMMPS_OLDEST)
 
 BENCH_FLAGS ?= --quick
-BENCHES := pair_rubble gravity_tree gravity_refresh spinup_cost error_vs_runtime stability spinup_rate \
-           triaxial_rate triaxial_calibration
+BENCHES := pair_rubble gravity_tree gravity_refresh spinup_cost spinup_scaling error_vs_runtime \
+           stability spinup_rate triaxial_rate triaxial_calibration
 
 bench: $(PLUGIN)
 	@set -e; for b in $(BENCHES); do echo "== bench/$$b.py $(BENCH_FLAGS)"; \

@@ -1,6 +1,6 @@
-"""The same answer on many MPI ranks: the spin-up path and the triaxial test of the tiny presets
-on 3, 4 and 8 ranks against 1 rank (oversubscribed on a 2-core machine: this is about
-correctness, not speed).
+"""The same answer on many MPI ranks: the spin-up path of the tiny body on 3, 4 and 8 ranks and
+the triaxial test of the tiny specimen on 3 and 8, against 1 rank (oversubscribed on a 2-core
+machine: this is about correctness, not speed).
 
 What may differ between rank counts is the order in which the contact forces on an atom are
 summed (its neighbours come in another order when the box is cut differently); gravity is summed
@@ -29,6 +29,10 @@ from rubble.io import read_dump
 pytestmark = [pytest.mark.lammps, pytest.mark.slow]
 
 RANKS = (3, 4, 8)
+# the triaxial test on a 1-D (3 x 1 x 1) and a 3-D (2 x 2 x 2) cut only: each run of the tiny
+# specimen on 4 oversubscribed ranks costs ~2 minutes of the suite, and the spin-up test above
+# covers the 2-D cut
+TRIAXIAL_RANKS = (3, 8)
 PATH_VARS = dict(rate=0.3, t_max=600, thermo_every=100, dump_every=500, restart_every=10**6)
 
 
@@ -90,13 +94,14 @@ def test_spinup_path_on_many_ranks_agrees_with_one(tiny_paths, nprocs):
 def tiny_triaxial(tmp_path_factory):
     """A short drained test of the tiny specimen (prepared once on 1 rank): consolidation at
     100 kPa and shear to 0.5% axial strain at 0.5/s, mu_S = beta = 0.5, c = 1 kPa (every part of
-    the contact law on), on 1 rank and on each of RANKS; the thermo blocks of each log."""
+    the contact law on), on 1 rank and on each of TRIAXIAL_RANKS; the thermo blocks of each
+    log."""
     from rubble.io import read_thermo_yaml
 
     out = tmp_path_factory.mktemp("ranks_triaxial")
     spec = T.prepare("tiny", out, seed=1, nprocs=1)["specimen"]
     runs = {}
-    for p in (1,) + RANKS:
+    for p in (1,) + TRIAXIAL_RANKS:
         T.run_test(spec, mu_s=0.5, beta=0.5, c=1e3, sigma3=100e3, rate=0.5, strain_max=0.005,
                    nprocs=p, out=f"np{p}", thermo_every=20)
         runs[p] = read_thermo_yaml(Path(spec).parent / f"log.np{p}")
@@ -108,7 +113,7 @@ def _rel(a, b, key):
     return np.abs(y - x) / np.abs(x).max()
 
 
-@pytest.mark.parametrize("nprocs", RANKS)
+@pytest.mark.parametrize("nprocs", TRIAXIAL_RANKS)
 def test_triaxial_on_many_ranks_agrees_with_one(tiny_triaxial, nprocs):
     """The compaction and consolidation to round-off, the start of the shear to round-off
     amplified, the whole shear to the specimen's own sensitivity.

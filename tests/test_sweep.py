@@ -243,32 +243,40 @@ def _pieces_running(rundir: Path, done: int) -> bool:
         return False
 
 
+@pytest.fixture(scope="module")
+def tiny_case_reference(tmp_path_factory):
+    """The grid of one tiny spin-up case and that case run without interruption: the reference
+    of the resume and park tests (one run for both)."""
+    base = tmp_path_factory.mktemp("tiny_case")
+    g = {"kind": "spinup",
+         "grid": {"mu_s": [0.5], "beta": [0.5], "c": [0.0], "rho_bulk": [2400.0],
+                  "rho_p": [3300.0]}}
+    (base / "g.json").write_text(json.dumps(g))
+    ref = base / "ref"
+    r = rubble_cli(["sweep", "run", "--grid", str(base / "g.json"), "--preset", "test",
+                    "--outdir", str(ref), "-np", "1", "--quiet"], base)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    return base / "g.json", ref
+
+
 @pytest.mark.lammps
 @pytest.mark.slow
-def test_a_killed_spinup_case_resumes_to_the_same_critical_period(tmp_path):
+def test_a_killed_spinup_case_resumes_to_the_same_critical_period(tmp_path, tiny_case_reference):
     """A spin-up case killed (SIGKILL of the sweep and its LAMMPS) in the middle of its path, and
     again in the middle of a hold, then run again with the same command, continues from its
     last restart files and reaches the same T_c, bracket, ladder and disruption period, to the
     last digit, as the same case run without interruption."""
-    import shutil
-
-    g = {"kind": "spinup",
-         "grid": {"mu_s": [0.5], "beta": [0.5], "c": [0.0], "rho_bulk": [2400.0],
-                  "rho_p": [3300.0]}}
-    (tmp_path / "g.json").write_text(json.dumps(g))
+    grid, ref = tiny_case_reference
 
     def args(out):
-        return ["sweep", "run", "--grid", str(tmp_path / "g.json"), "--preset", "test",
+        return ["sweep", "run", "--grid", str(grid), "--preset", "test",
                 "--outdir", str(out), "-np", "1", "--quiet"]
 
-    ref = tmp_path / "ref"
-    r = rubble_cli(args(ref), tmp_path)
-    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
     want = json.loads(next(ref.glob("cases/*/result.json")).read_text())["result"]
     # the same prepared body, so that only the interruptions differ
     out = tmp_path / "killed"
     shutil.copytree(ref / "bodies", out / "bodies")
-    path = out / "cases" / sweep.case_id(sweep.load_grid(tmp_path / "g.json")["cases"][0]) / "path"
+    path = out / "cases" / sweep.case_id(sweep.load_grid(grid)["cases"][0]) / "path"
     assert _run_until(args(out), tmp_path, lambda: _pieces_running(path, 2))
     assert not (path / "summary.json").exists()
     pieces = len(json.loads((path / "segments.json").read_text())["pieces"])
@@ -738,7 +746,8 @@ def test_park_replays_the_bisection_and_keeps_the_restarts_the_holds_need():
 
 @pytest.mark.lammps
 @pytest.mark.slow
-def test_a_parked_spinup_case_goes_on_elsewhere_to_the_same_critical_period(tmp_path):
+def test_a_parked_spinup_case_goes_on_elsewhere_to_the_same_critical_period(tmp_path,
+                                                                          tiny_case_reference):
     """A case killed in the middle of its path, published (its state parked in the record,
     the body as body.data.gz), continued from a copy of the record at another place, killed
     again in the middle of a hold, parked again and finished from a third copy reaches the
@@ -747,22 +756,16 @@ def test_a_parked_spinup_case_goes_on_elsewhere_to_the_same_critical_period(tmp_
     bisection's tolerance twice (a verdict near T_c may go the other way)."""
     from rubble.drivers.sweep import park as P
 
-    g = {"kind": "spinup",
-         "grid": {"mu_s": [0.5], "beta": [0.5], "c": [0.0], "rho_bulk": [2400.0],
-                  "rho_p": [3300.0]}}
-    (tmp_path / "g.json").write_text(json.dumps(g))
-    cid = sweep.case_id(sweep.load_grid(tmp_path / "g.json")["cases"][0])
+    grid, ref = tiny_case_reference
+    cid = sweep.case_id(sweep.load_grid(grid)["cases"][0])
 
     def args(out):
-        return ["sweep", "run", "--grid", str(tmp_path / "g.json"), "--preset", "test",
+        return ["sweep", "run", "--grid", str(grid), "--preset", "test",
                 "--outdir", str(out), "-np", "1", "--quiet"]
 
     def result(out):
         return json.loads((out / "cases" / cid / "result.json").read_text())["result"]
 
-    ref = tmp_path / "ref"
-    r = rubble_cli(args(ref), tmp_path)
-    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
     want = result(ref)
     here = tmp_path / "here"
     shutil.copytree(ref / "bodies", here / "bodies")

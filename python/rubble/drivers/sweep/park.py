@@ -8,8 +8,9 @@ runs again. What is packed, from ``<case>/path``:
 
 - the manifests and records: ``segments.json``, ``summary.json`` (a finished path), the path's
   whole thermo record ``log.lammps`` (the periods of its restart files are read from it);
-- the last frame of ``atoms.dump`` and ``contacts.dump`` (what the case reads of them: the
-  fragments after disruption), with the manifest's sizes set to the cut files;
+- the last frame of ``atoms.dump`` (what the case reads of it: the fragments after disruption),
+  with the manifest's sizes set to the cut file (the path's ``contacts.dump`` is left out: the
+  case does not read it, and a path that goes on starts a new one);
 - the restart file the next piece of an unfinished path starts from;
 - of the path's restart files (``restart/spin.*.rst``, from which the holds start), those the
   remaining holds can start from: the bisection of T_c is replayed from the finished holds'
@@ -17,9 +18,9 @@ runs again. What is packed, from ``<case>/path``:
   kept, hi' the shortest restart period >= hi, thinned to at most ``keep`` spread evenly over
   that range; the longest period of the path (the stable end of the first bracket) is recorded
   as ``T_stable_s`` in the parked ``summary.json``, since thinning may drop its file;
-- every finished hold: ``hold.json``, its thermo record and the last frame of its dumps (the RVE
-  stresses of the critical state are read from the last stable hold). An unfinished hold is
-  left out and runs again from its start.
+- every finished hold: ``hold.json``, its manifest and thermo record, and for the shortest
+  stable hold so far the last frame of its dumps (the RVE stresses of the critical state are
+  read from it). An unfinished hold is left out and runs again from its start.
 
 A hold whose period has no restart file left next above it starts from the next one above that
 and spins down to its period at the path's rate (:func:`rubble.drivers.spinup.hold`), as every
@@ -99,15 +100,16 @@ def _add(tar: tarfile.TarFile, name: str, data: bytes) -> None:
     tar.addfile(info, io.BytesIO(data))
 
 
-def _add_run(tar: tarfile.TarFile, rundir: Path, prefix: str, man_extra: Optional[dict] = None,
+def _add_run(tar: tarfile.TarFile, rundir: Path, prefix: str, dumps=("atoms.dump",),
              summary_extra: Optional[dict] = None) -> None:
-    """A run directory's records, thermo and last dump frames (manifest sizes set to them)."""
+    """A run directory's records, thermo and the last frame of the dumps in ``dumps`` (the
+    manifest's sizes set to what is packed; a dump left out starts afresh if the run goes on)."""
     from .. import spinup as S
 
     sizes = {}
     for name in S.PIECE_FILES:
         f = rundir / name
-        if not f.is_file():
+        if not f.is_file() or (name.endswith(".dump") and name not in dumps):
             continue
         data = f.read_bytes() if name.endswith(".lammps") else cut_to_last_frame(f)
         sizes[name] = len(data)
@@ -119,7 +121,6 @@ def _add_run(tar: tarfile.TarFile, rundir: Path, prefix: str, man_extra: Optiona
             man["final_sizes"] = sizes
         elif man["pieces"]:
             man["pieces"][-1]["sizes"] = sizes
-        man.update(man_extra or {})
         _add(tar, f"{prefix}/{S.MANIFEST}", json.dumps(man, indent=2).encode())
     for name in ("summary.json", "hold.json"):
         f = rundir / name
@@ -171,8 +172,12 @@ def park(case_dir: Path, dest: Path, tol: float, keep: int = 4) -> Optional[dict
             _add(tar, f"path/{seg}", (pdir / seg).read_bytes())
         for _T, _step, f in sorted(kept):
             _add(tar, f"path/restart/{f.name}", f.read_bytes())
-        for _T, (_creeps, hdir) in sorted(holds.items()):
-            _add_run(tar, hdir, f"path/{hdir.name}")
+        # the RVE stresses are read from the last frame of the shortest stable hold: only the
+        # present one keeps its dumps (a later, shorter stable hold writes its own)
+        stable = [T for T, (c, _) in holds.items() if not c]
+        for T, (_creeps, hdir) in sorted(holds.items()):
+            keep_dumps = ("atoms.dump", "contacts.dump") if stable and T == min(stable) else ()
+            _add_run(tar, hdir, f"path/{hdir.name}", dumps=keep_dumps)
     tmp.replace(dest)
     return dict(bracket=[lo, hi], restart_periods=[T for T, _, _ in sorted(kept)],
                 holds=len(holds), path_finished=bool(man.get("finished")),

@@ -89,3 +89,4 @@ def test_spinup_cost_ends_with_one_summary_line_per_rank_count(tmp_path):
         assert set(f) == {"preset", "ranks", "ms_per_step", "gravity_share",
                           "evaluations_per_1000_steps", "hours_per_path"}
         assert float(f["ms_per_step"]) > 0 and 0 < float(f["gravity_share"]) < 1
+

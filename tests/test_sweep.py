@@ -775,6 +775,12 @@ def test_a_parked_spinup_case_goes_on_elsewhere_to_the_same_critical_period(tmp_
     parked = tmp_path / "rec1" / "cases" / cid / P.PARKED
     assert parked.is_file() and not (tmp_path / "rec1" / "cases" / cid / "path").exists()
     assert (tmp_path / "rec1" / "bodies" / "tiny" / "body.data.gz").is_file()
+    # no path of the place where it was parked inside the record
+    with tarfile.open(parked) as tar:
+        texts = [tar.extractfile(m).read() for m in tar.getmembers()
+                 if m.name.endswith((".json", ".lammps"))]
+    assert texts and not any(str(here).encode() in t for t in texts)
+    assert any(b"<outdir>/bodies/tiny/body.data" in t for t in texts)
     there = tmp_path / "there"
     shutil.copytree(tmp_path / "rec1", there)
 

@@ -26,9 +26,9 @@ A hold whose period has no restart file left next above it starts from the next 
 and spins down to its period at the path's rate (:func:`rubble.drivers.spinup.hold`), as every
 hold does from its own restart file: the same procedure, a few more steps. With every restart it
 needs kept (``keep`` at least the number in the range), the resumed case computes the very same
-steps as an uninterrupted one. Absolute paths in the JSON records (the body, the restart files)
-name the sweep's output directory of the machine that parked; :func:`unpark` rewrites them to
-the new one.
+steps as an uninterrupted one. Absolute paths in the records and logs (the body, the restart
+files) are packed with ``<outdir>`` in place of the sweep's output directory (no path of the
+machine that parked them), and :func:`unpark` puts the new output directory there.
 """
 
 from __future__ import annotations
@@ -37,6 +37,7 @@ import gzip
 import io
 import json
 import math
+import re
 import shutil
 import tarfile
 from pathlib import Path
@@ -44,6 +45,9 @@ from typing import Dict, List, Optional
 
 PARKED = "parked.tar.gz"
 ROOT_FILE = "parked.json"
+# what stands for the sweep's output directory in the packed records (no path of the machine
+# that parked them): unpark puts the new output directory in its place
+ROOT_TOKEN = "<outdir>"
 
 __all__ = ["PARKED", "park", "unpark", "cut_to_last_frame", "replay_bracket"]
 
@@ -100,7 +104,7 @@ def _add(tar: tarfile.TarFile, name: str, data: bytes) -> None:
     tar.addfile(info, io.BytesIO(data))
 
 
-def _add_run(tar: tarfile.TarFile, rundir: Path, prefix: str, dumps=("atoms.dump",),
+def _add_run(tar: tarfile.TarFile, rundir: Path, prefix: str, root: str, dumps=("atoms.dump",),
              summary_extra: Optional[dict] = None) -> None:
     """A run directory's records, thermo and the last frame of the dumps in ``dumps`` (the
     manifest's sizes set to what is packed; a dump left out starts afresh if the run goes on)."""
@@ -111,7 +115,13 @@ def _add_run(tar: tarfile.TarFile, rundir: Path, prefix: str, dumps=("atoms.dump
         f = rundir / name
         if not f.is_file() or (name.endswith(".dump") and name not in dumps):
             continue
-        data = f.read_bytes() if name.endswith(".lammps") else cut_to_last_frame(f)
+        if name.endswith(".lammps"):
+            data = f.read_bytes().replace(root.encode(), ROOT_TOKEN.encode() + b"/")
+            # (and the plugin's folder LAMMPS names when it loads it)
+            data = re.sub(rb"^(Loaded \d+ plugins? from ).*$", rb"\1<plugin folder>", data,
+                          flags=re.M)
+        else:
+            data = cut_to_last_frame(f)
         sizes[name] = len(data)
         _add(tar, f"{prefix}/{name}", data)
     man_path = rundir / S.MANIFEST
@@ -121,14 +131,16 @@ def _add_run(tar: tarfile.TarFile, rundir: Path, prefix: str, dumps=("atoms.dump
             man["final_sizes"] = sizes
         elif man["pieces"]:
             man["pieces"][-1]["sizes"] = sizes
-        _add(tar, f"{prefix}/{S.MANIFEST}", json.dumps(man, indent=2).encode())
+        _add(tar, f"{prefix}/{S.MANIFEST}",
+             json.dumps(man, indent=2).replace(root, ROOT_TOKEN + "/").encode())
     for name in ("summary.json", "hold.json"):
         f = rundir / name
         if f.is_file():
             rec = json.loads(f.read_text())
             if name == "summary.json":
                 rec.update(summary_extra or {})
-            _add(tar, f"{prefix}/{name}", json.dumps(rec, indent=2).encode())
+            _add(tar, f"{prefix}/{name}",
+                 json.dumps(rec, indent=2).replace(root, ROOT_TOKEN + "/").encode())
 
 
 def park(case_dir: Path, dest: Path, tol: float, keep: int = 4) -> Optional[dict]:
@@ -163,9 +175,9 @@ def park(case_dir: Path, dest: Path, tol: float, keep: int = 4) -> Optional[dict
     with open(tmp, "wb") as raw, \
             gzip.GzipFile(fileobj=raw, mode="wb", filename="", mtime=0) as gz, \
             tarfile.open(fileobj=gz, mode="w", format=tarfile.PAX_FORMAT) as tar:
-        _add(tar, ROOT_FILE, json.dumps(dict(root=str(case_dir.resolve().parents[1])),
-                                        indent=1).encode())
-        _add_run(tar, pdir, "path",
+        root = str(case_dir.resolve().parents[1]) + "/"
+        _add(tar, ROOT_FILE, json.dumps(dict(root=ROOT_TOKEN), indent=1).encode())
+        _add_run(tar, pdir, "path", root,
                  summary_extra=dict(T_stable_s=T_stable) if summ is not None else None)
         if not man.get("finished") and man["pieces"]:
             seg = man["pieces"][-1]["restart"]
@@ -177,7 +189,7 @@ def park(case_dir: Path, dest: Path, tol: float, keep: int = 4) -> Optional[dict
         stable = [T for T, (c, _) in holds.items() if not c]
         for T, (_creeps, hdir) in sorted(holds.items()):
             keep_dumps = ("atoms.dump", "contacts.dump") if stable and T == min(stable) else ()
-            _add_run(tar, hdir, f"path/{hdir.name}", dumps=keep_dumps)
+            _add_run(tar, hdir, f"path/{hdir.name}", root, dumps=keep_dumps)
     tmp.replace(dest)
     return dict(bracket=[lo, hi], restart_periods=[T for T, _, _ in sorted(kept)],
                 holds=len(holds), path_finished=bool(man.get("finished")),
@@ -201,7 +213,7 @@ def unpark(case_dir: Path, src: Optional[Path] = None) -> bool:
                 raise ValueError(f"{src}: unexpected member {m.name}")
         tar.extractall(tmp, **({"filter": "data"} if hasattr(tarfile, "data_filter") else {}))
     old_root = json.loads((tmp / ROOT_FILE).read_text())["root"]
-    for f in (tmp / "path").rglob("*.json"):
+    for f in list((tmp / "path").rglob("*.json")) + list((tmp / "path").rglob("*.lammps")):
         text = f.read_text()
         if old_root + "/" in text:
             f.write_text(text.replace(old_root + "/", new_root + "/"))

@@ -47,16 +47,18 @@ from rubble.runtime import run_deck  # noqa: E402
 SECTIONS = ("Pair", "Neigh", "Comm", "Modify", "Output", "Other")
 
 
-def breakdown(log: Path) -> dict:
-    """Seconds per section of the last run's MPI task timing breakdown, loop time and steps."""
-    text = log.read_text()
-    loops = re.findall(r"Loop time of ([\d.eE+-]+) on (\d+) procs for (\d+) steps", text)
-    loop, _, steps = loops[-1]
-    block = text[text.rindex("MPI task timing breakdown"):]
-    out = dict(loop=float(loop), steps=int(steps))
-    for s in SECTIONS:
-        m = re.search(rf"^{s}\s+\|\s+[\d.eE+-]+\s+\|\s+([\d.eE+-]+)", block, re.M)
-        out[s] = float(m.group(1)) if m else 0.0
+def breakdown(log: Path, all_runs: bool = False) -> dict:
+    """Seconds per section of the MPI task timing breakdown (average over ranks), loop time and
+    steps: of the log's last run, or summed over all its runs."""
+    blocks = log.read_text().split("Loop time of ")[1:]
+    out = dict(loop=0.0, steps=0, **{s: 0.0 for s in SECTIONS})
+    for block in blocks if all_runs else blocks[-1:]:
+        m = re.match(r"([\d.eE+-]+) on \d+ procs for (\d+) steps", block)
+        out["loop"] += float(m.group(1))
+        out["steps"] += int(m.group(2))
+        for s in SECTIONS:
+            k = re.search(rf"^{s}\s+\|\s+[\d.eE+-]+\s+\|\s+([\d.eE+-]+)", block, re.M)
+            out[s] += float(k.group(1)) if k else 0.0
     return out
 
 

@@ -62,27 +62,12 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "python"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from gravity_refresh import HOLD  # noqa: E402
-from spinup_cost import deck_numbers  # noqa: E402
+from spinup_cost import breakdown, deck_numbers  # noqa: E402
 from rubble import bodies  # noqa: E402
 from rubble.drivers import spinup as S  # noqa: E402
 from rubble.runtime import run_deck  # noqa: E402
 
 BYTES_PER_PARTICLE = 32        # all-gathered per evaluation: position (3 doubles) and mass
-
-
-def breakdown_all(log: Path) -> dict:
-    """Seconds per section (average over ranks) summed over every run of a LAMMPS log, the
-    summed loop time and steps."""
-    text = log.read_text()
-    out = dict(loop=0.0, steps=0)
-    for block in text.split("Loop time of ")[1:]:
-        m = re.match(r"([\d.eE+-]+) on \d+ procs for (\d+) steps", block)
-        out["loop"] += float(m.group(1))
-        out["steps"] += int(m.group(2))
-        for sec in ("Pair", "Neigh", "Comm", "Modify", "Output", "Other"):
-            k = re.search(rf"^{sec}\s+\|\s+[\d.eE+-]+\s+\|\s+([\d.eE+-]+)", block, re.M)
-            out[sec] = out.get(sec, 0.0) + (float(k.group(1)) if k else 0.0)
-    return out
 
 
 def ghost_stats(log: Path) -> dict:
@@ -121,12 +106,20 @@ def decompose(x: np.ndarray, P: int, cut: float) -> tuple:
     edges = [np.linspace(lo[d], hi[d], grid[d] + 1) for d in range(3)]
     cell = np.stack([np.clip(np.searchsorted(edges[d], x[:, d], side="right") - 1, 0,
                              grid[d] - 1) for d in range(3)], axis=1)
-    owned, ghosts = [], []
+    boxes = []
     for idx in itertools.product(*(range(g) for g in grid)):
-        a = np.array([edges[d][idx[d]] for d in range(3)])
-        b = np.array([edges[d][idx[d] + 1] for d in range(3)])
-        mine = np.all(cell == idx, axis=1)
-        near = np.all((x >= a - cut) & (x <= b + cut), axis=1)
+        lo_i = np.array([edges[d][idx[d]] for d in range(3)])
+        hi_i = np.array([edges[d][idx[d] + 1] for d in range(3)])
+        boxes.append((np.all(cell == idx, axis=1), lo_i, hi_i))
+    return _owned_and_ghosts(x, boxes, cut)
+
+
+def _owned_and_ghosts(x: np.ndarray, boxes, cut: float) -> tuple:
+    """(owned, ghosts) per subdomain, each given as (mask of its atoms, lo, hi): its ghosts are
+    the other atoms within ``cut`` of its box."""
+    owned, ghosts = [], []
+    for mine, lo, hi in boxes:
+        near = np.all((x >= lo - cut) & (x <= hi + cut), axis=1)
         owned.append(int(mine.sum()))
         ghosts.append(int((near & ~mine).sum()))
     return np.array(owned), np.array(ghosts)
@@ -153,12 +146,12 @@ def decompose_rcb(x: np.ndarray, P: int, cut: float) -> tuple:
         split(right, lo2, hi, p - p1)
 
     split(np.arange(len(x)), x.min(axis=0), x.max(axis=0), P)
-    owned, ghosts = [], []
+    boxes = []
     for idx, lo, hi in cells:
-        near = np.all((x >= lo - cut) & (x <= hi + cut), axis=1)
-        owned.append(len(idx))
-        ghosts.append(int(near.sum()) - len(idx))
-    return np.array(owned), np.array(ghosts)
+        mine = np.zeros(len(x), dtype=bool)
+        mine[idx] = True
+        boxes.append((mine, lo, hi))
+    return _owned_and_ghosts(x, boxes, cut)
 
 
 def ellipsoid_cloud(n: int, a: float, c_over_a: float, seed: int = 1) -> np.ndarray:
@@ -224,7 +217,7 @@ def main(argv=None) -> int:
         v = dict(common, restart_from=rst, t_max=a.settle + steps * dt * 0.999999, **extra)
         if not have(d):
             run_deck(S.deck_path(), v, nprocs=n, cwd=d, log="log.lammps")
-        b = breakdown_all(d / "log.lammps")
+        b = breakdown(d / "log.lammps", all_runs=True)
         b.update(ghost_stats(d / "log.lammps"))
         th = S.read_path(d)
         span = float(th["Step"][-1] - th["Step"][0])

@@ -9,6 +9,7 @@ from __future__ import annotations
 import gzip
 import io as _io
 import os
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Dict, Iterator, List, Optional
 
@@ -41,6 +42,15 @@ class ThermoRun:
 
     def __len__(self) -> int:
         return self.data.shape[0]
+
+
+@contextmanager
+def gzip_writer(path: os.PathLike | str):
+    """A binary gzip stream into ``path`` with no file name and time stamp in its header, so
+    that the same content always compresses to the same bytes (records in git)."""
+    with open(path, "wb") as raw, gzip.GzipFile(fileobj=raw, mode="wb", filename="",
+                                                 mtime=0) as gz:
+        yield gz
 
 
 def _open_text(path: os.PathLike | str):

@@ -161,10 +161,10 @@ def publish(outdir: Path, dest: Path, keep_restarts: int = 4) -> dict:
     path's restart files; removed once the case has finished). Returns :func:`collect` of
     ``dest``.
     """
-    import gzip
     import io
     import shutil
 
+    from ...io import gzip_writer
     from ..triaxial import DENSE_EVERY, read_curve
 
     outdir, dest = Path(outdir), Path(dest)
@@ -189,9 +189,7 @@ def publish(outdir: Path, dest: Path, keep_restarts: int = 4) -> dict:
             cols = [c for c in PUBLISHED_CURVE_COLUMNS if c in th]
             data = np.column_stack([th[c][keep] for c in cols])
             # mtime 0 and no file name in the header: the same case publishes to the same bytes
-            with open(out.parent / name, "wb") as raw, \
-                    gzip.GzipFile(fileobj=raw, mode="wb", filename="", mtime=0) as gz, \
-                    io.TextIOWrapper(gz) as fh:
+            with gzip_writer(out.parent / name) as gz, io.TextIOWrapper(gz) as fh:
                 fh.write(",".join(cols) + "\n")
                 np.savetxt(fh, data, delimiter=",", fmt="%.8g")
     # the unfinished spin-up cases that have started, to go on elsewhere (sweep run unparks)
@@ -210,8 +208,7 @@ def publish(outdir: Path, dest: Path, keep_restarts: int = 4) -> dict:
     for f in sorted((outdir / "bodies").glob("*/body.data")) if (outdir / "bodies").is_dir() else []:
         target = dest / "bodies" / f.parent.name / "body.data.gz"
         target.parent.mkdir(parents=True, exist_ok=True)
-        with open(f, "rb") as src, open(target, "wb") as raw, \
-                gzip.GzipFile(fileobj=raw, mode="wb", filename="", mtime=0) as gz:
+        with open(f, "rb") as src, gzip_writer(target) as gz:
             shutil.copyfileobj(src, gz)
     for sub in ("bodies", "specimens"):
         for f in sorted((outdir / sub).rglob("*.json")) if (outdir / sub).is_dir() else []:

@@ -33,7 +33,6 @@ machine that parked them), and :func:`unpark` puts the new output directory ther
 
 from __future__ import annotations
 
-import gzip
 import io
 import json
 import math
@@ -42,6 +41,8 @@ import shutil
 import tarfile
 from pathlib import Path
 from typing import Dict, List, Optional
+
+from ...io import gzip_writer
 
 PARKED = "parked.tar.gz"
 ROOT_FILE = "parked.json"
@@ -87,7 +88,7 @@ def _keep_restarts(periods: List[tuple], lo: float, hi: float, keep: int) -> Lis
         return cand
     chosen = {cand[0][1]: cand[0]}
     for j in range(1, keep):
-        target = top - j * (top - lo) / (keep - 1) if keep > 1 else top
+        target = top - j * (top - lo) / (keep - 1)
         # the nearest file at or above the target period (holds start from above)
         at = [p for p in cand if p[0] >= target and p[1] not in chosen]
         if at:
@@ -172,8 +173,7 @@ def park(case_dir: Path, dest: Path, tol: float, keep: int = 4) -> Optional[dict
     kept = _keep_restarts(periods, lo, hi, keep) if periods else []
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = dest.with_name(f".{dest.name}.tmp")
-    with open(tmp, "wb") as raw, \
-            gzip.GzipFile(fileobj=raw, mode="wb", filename="", mtime=0) as gz, \
+    with gzip_writer(tmp) as gz, \
             tarfile.open(fileobj=gz, mode="w", format=tarfile.PAX_FORMAT) as tar:
         root = str(case_dir.resolve().parents[1]) + "/"
         _add(tar, ROOT_FILE, json.dumps(dict(root=ROOT_TOKEN), indent=1).encode())

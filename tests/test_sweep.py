@@ -211,17 +211,18 @@ def test_real_spinup_sweep_case_finds_critical_period(tmp_path):
     assert row["largest fragment"] == f"{res['largest_fragment_fraction']:.3f}"
 
 
-def _run_until(args, cwd, ready, timeout=900):
+def _run_until(args, cwd, ready, timeout=900, stdout=None):
     """Start ``rubble args`` in its own process group and SIGKILL the whole group (LAMMPS
-    included) as soon as ``ready()`` is true; returns whether it was killed before finishing."""
+    included) as soon as ``ready()`` is true; returns whether it was killed before finishing.
+    ``stdout``: a file for its output (default: discarded)."""
     import signal
     import time
 
     path = [str(HERE)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(path))
     proc = subprocess.Popen([str(Path(sys.executable).parent / "rubble")] + args, cwd=cwd,
-                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
+                            env=env, stdout=stdout or subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
     t0 = time.time()
     while proc.poll() is None and time.time() - t0 < timeout:
         if ready():
@@ -241,6 +242,53 @@ def _pieces_running(rundir: Path, done: int) -> bool:
         return n >= done and piece.is_file() and "spinup: step" in piece.read_text()
     except (ValueError, OSError):      # a file being replaced this very moment
         return False
+
+
+@pytest.mark.lammps
+@pytest.mark.slow
+def test_a_killed_body_preparation_resumes_to_the_same_body(tmp_path):
+    """A body preparation in pieces (the tiny body in pieces of 3,000 steps), killed in the
+    middle of its collapse and again in the middle of its settling hold, then run again with the
+    same command, goes on from its last pieces and gives the same body and report, to the last
+    digit, as the same preparation run without interruption."""
+    def args(bodies):
+        return ["spinup", "prepare", "--preset", "tiny", "--bodies", str(bodies),
+                "--prep-segment", "3000", "-np", "1"]
+
+    r = rubble_cli(args(tmp_path / "ref"), tmp_path)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    want = json.loads((tmp_path / "ref/tiny/report.json").read_text())
+    assert want["prep_segment"] == 3000 and want["kn_factor"] > 0
+    body = tmp_path / "killed" / "tiny"
+    collapse, settle = body / "collapse", body / "settle"
+
+    def running(d, done, marker):
+        man, piece = d / "segments.json", d / "log.piece.lammps"
+        try:
+            n = len(json.loads(man.read_text())["pieces"]) if man.is_file() else 0
+            return n >= done and piece.is_file() and marker in piece.read_text()
+        except (ValueError, OSError):
+            return False
+
+    # killed in its collapse's third piece (the collapse is 12,202 steps: five pieces)
+    assert _run_until(args(tmp_path / "killed"), tmp_path,
+                      lambda: running(collapse, 2, "Step"))
+    assert not (body / "report.json").exists()
+    done = len(json.loads((collapse / "segments.json").read_text())["pieces"])
+    # killed in the settling hold (6,242 steps: three pieces), after its first piece
+    with open(tmp_path / "second.log", "w") as fh:
+        assert _run_until(args(tmp_path / "killed"), tmp_path,
+                          lambda: running(settle, 1, "spinup: step"), stdout=fh)
+    second = (tmp_path / "second.log").read_text()
+    # the second attempt went on from the collapse's last piece, not from its start
+    assert f"piece {done + 1} from step {3000 * done}" in second
+    assert "kn_factor" not in json.loads((body / "report.json").read_text())
+    r = rubble_cli(args(tmp_path / "killed"), tmp_path)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    assert "resuming its settling hold" in r.stdout and "settle: piece 2 from step" in r.stdout
+    assert json.loads((body / "report.json").read_text()) == want
+    assert (body / "body.data").read_bytes() == (tmp_path / "ref/tiny/body.data").read_bytes()
+    assert not collapse.exists() and not settle.exists()
 
 
 @pytest.fixture(scope="module")

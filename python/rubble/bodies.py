@@ -58,6 +58,10 @@ class BodyPreset:
         a_3 / a_1 of the carved ellipsoid (a_2 = a_1).
     rho_p_prep : float
         Particle density used during the collapse (kg/m^3; only the geometry is kept).
+    prep_segment : int
+        > 0: the collapse and the settling hold run in pieces of this many steps, each ending
+        in a restart file, so that a preparation killed part-way continues from its last piece
+        when it is run again (:func:`rubble.drivers.spinup.run_segments`); 0: one run each.
     """
 
     name: str
@@ -65,6 +69,7 @@ class BodyPreset:
     a: float = 500.0
     c_over_a: float = 0.9
     rho_p_prep: float = 3300.0
+    prep_segment: int = 0
 
     @property
     def r_max(self) -> float:
@@ -76,11 +81,13 @@ PRESETS: Dict[str, BodyPreset] = {
     # radii and the packing fix the volume: the carved body holds N = eta_B V / <4/3 pi r^3>, and
     # with the packing this collapse gives (eta_B ~ 0.60, spheres wholly inside) a = 500 m kept
     # 15,152 particles (seed 1), so a = 500 (18,000 / 15,152)^(1/3) = 530 m (1.06 km across).
-    "paper": BodyPreset("paper", r_min=10.0, a=530.0),
+    # (39 min on 2 ranks: prepared in pieces of 10,000 steps, resumable)
+    "paper": BodyPreset("paper", r_min=10.0, a=530.0, prep_segment=10_000),
     # the study's higher resolution (its footnote 12: ~60,700 particles): the same body, the
     # radii scaled by (18,274 / 60,700)^(1/3) = 0.670 from the paper preset's, so that the count
     # scales as (a / r)^3 with the packing of the same collapse
-    "high": BodyPreset("high", r_min=6.7, a=530.0),
+    # (a collapse of 79,447 particles over 56,121 steps: hours, in pieces of 5,000 steps)
+    "high": BodyPreset("high", r_min=6.7, a=530.0, prep_segment=5_000),
     # lower resolution of the same body (~5,000 particles; the study's ~5,400)
     "low": BodyPreset("low", r_min=15.0, a=530.0),
     # the demo body (~800 particles), same size and shape
@@ -372,12 +379,19 @@ def prepare(preset: str | BodyPreset = "demo", outdir: os.PathLike | str = "bodi
     dict
         The report (also in ``report.json``).
     """
+    from .drivers.spinup import run_segments
     from .io import read_dump
-    from .runtime import deck_path, run_deck
+    from .runtime import deck_path
 
     p = PRESETS[preset] if isinstance(preset, str) else preset
     out = Path(outdir) / p.name
     out.mkdir(parents=True, exist_ok=True)
+    # killed during the settling hold: the body is carved, the hold goes on from its last piece
+    if measure and (out / "settle" / "segments.json").is_file() and (out / "body.data").is_file():
+        rep = json.loads((out / "report.json").read_text())
+        if (rep.get("preset"), rep.get("seed"), rep.get("prep_segment", 0)) == (
+                p.name, seed, p.prep_segment):
+            return measure_stiffness(out, nprocs=nprocs, log=log, keep_files=keep_files)
     rng = np.random.default_rng(seed)
 
     # stage 1: cloud big enough that the ellipsoid fits inside the collapsed ball with a margin
@@ -401,11 +415,14 @@ def prepare(preset: str | BodyPreset = "demo", outdir: os.PathLike | str = "bodi
     nquench = int(math.ceil(0.3 * t_ff / dt))
     log(f"[prepare {p.name}] collapse: free-fall time {t_ff:.0f} s, k_N {kn:.3g} N/m, "
         f"dt {dt:.3g} s, {nsteps} + 3 x {nquench} steps on {nprocs} rank(s)")
-    run_deck(deck_path("spinup", "in.prepare"),
-             dict(cloud=str((out / "cloud.data").resolve()), kn=kn, dt=dt, nsteps=nsteps,
-                  nquench=nquench, skin=0.5 * p.r_min,
-                  out=str((out / "collapsed.dump").resolve())),
-             nprocs=nprocs, cwd=out, log="log.prepare")
+    # in pieces of prep_segment steps (one piece for 0): run again after a kill, the collapse
+    # continues from the last restart file of out/collapse and computes the same steps
+    run_segments(out / "collapse",
+                 dict(cloud=str((out / "cloud.data").resolve()), kn=kn, dt=dt, nsteps=nsteps,
+                      nquench=nquench, skin=0.5 * p.r_min,
+                      out=str((out / "collapsed.dump").resolve()), seed=seed),
+                 nprocs=nprocs, segment=p.prep_segment, log=log,
+                 deck=deck_path("spinup", "in.prepare"), prefix="prepare", stale="restart")
     fr = read_dump(out / "collapsed.dump")[-1]
     xc = fr.columns_of("x", "y", "z")
     rc = np.asarray(fr["radius"])
@@ -426,6 +443,8 @@ def prepare(preset: str | BodyPreset = "demo", outdir: os.PathLike | str = "bodi
     rep = body_report(xb, rb, mb)
     rep.update(preset=p.name, seed=seed, n_cloud=n_cloud, semi_axis_a=p.a,
                c_over_a=p.c_over_a, kn_collapse=kn, dt_collapse=dt)
+    if p.prep_segment:
+        rep["prep_segment"] = p.prep_segment    # the settling hold runs in pieces too
     log(f"[prepare {p.name}] stage 2: {rep['n']} particles carved, eta_B {rep['eta_B']:.3f} "
         f"({rep['n_interior']} interior), CN {rep['cn']:.2f}, fabric anisotropy "
         f"{rep['fabric_anisotropy']:.3f}, alpha1 {rep['alpha1']:.3f}")
@@ -436,8 +455,8 @@ def prepare(preset: str | BodyPreset = "demo", outdir: os.PathLike | str = "bodi
     with open(out / "report.json", "w") as fh:
         json.dump(rep, fh, indent=2)
     if not keep_files:
-        for f in ("cloud.data",):
-            (out / f).unlink(missing_ok=True)
+        (out / "cloud.data").unlink(missing_ok=True)
+        shutil.rmtree(out / "collapse", ignore_errors=True)
     if not measure:
         return rep
     return measure_stiffness(out, nprocs=nprocs, log=log, keep_files=keep_files)
@@ -474,8 +493,10 @@ def measure_stiffness(bdir: os.PathLike | str, nprocs: int = 1, log=print,
     kn = contact_stiffness(rho_b, rep["semi_axis_a"], rep["r_min"])
     log(f"[prepare {rep['preset']}] settling {duration:g} s at 4 h to measure the largest "
         f"overlap (k_N scale {kn:.4g} N/m)")
+    if (bdir / "settle" / "segments.json").is_file():
+        log(f"[prepare {rep['preset']}] the body is carved; resuming its settling hold")
     delta, steps = settled_overlap(bdir, rho_b, kn=kn, duration=duration, nprocs=nprocs,
-                                   keep_files=keep_files)
+                                   keep_files=keep_files, log=log)
     rep.update(kn_factor=delta / KN_OVERLAP, settled_overlap=delta, settle_steps=steps)
     write_params(bdir / "params.in", rep)
     with open(bdir / "report.json", "w") as fh:
@@ -487,14 +508,14 @@ def measure_stiffness(bdir: os.PathLike | str, nprocs: int = 1, log=print,
 
 def settled_overlap(bdir: os.PathLike | str, rho_b: float, kn: Optional[float] = None,
                     duration: float = SETTLE_TIME, nprocs: int = 1, workdir: Optional[Path] = None,
-                    keep_files: bool = False) -> Tuple[float, int]:
+                    keep_files: bool = False, log=None) -> Tuple[float, int]:
     """The settling hold of :func:`measure_stiffness`: the body of ``bdir`` held at 4 h (material
     of SETTLE_MATERIAL, bulk density ``rho_b``) for ``duration`` seconds at ``kn`` (None: the rule
     of its params.in), contacts dumped every 500 steps. Returns the largest overlap over the
     frames of the second half (the median over the frames of each frame's largest), over r_min,
     and the number of steps."""
+    from .drivers.spinup import run_segments
     from .io import iter_dump
-    from .runtime import deck_path, run_deck
 
     bdir = Path(bdir)
     rep = json.loads((bdir / "report.json").read_text())
@@ -510,7 +531,9 @@ def settled_overlap(bdir: os.PathLike | str, rho_b: float, kn: Optional[float] =
              restart_every=10 ** 9)
     if kn is not None:
         v["kn"] = kn
-    run_deck(deck_path("spinup", "in.spinup"), v, nprocs=nprocs, cwd=work, log="log.lammps")
+    # in pieces of the preparation's prep_segment (one run without): resumed after a kill
+    run_segments(work, v, nprocs=nprocs, segment=int(rep.get("prep_segment", 0)),
+                 log=log or (lambda msg: None), stale="restart")
     late = [float(np.max(fr["overlap"])) for fr in iter_dump(work / "contacts.dump", sort=False)
             if fr.timestep >= steps // 2 and len(fr)]
     if not late:
@@ -590,7 +613,6 @@ def load_report(outdir: os.PathLike | str, preset: str) -> Optional[dict]:
     if f.is_file() and not (d / "body.data").is_file() and packed.is_file():
         # a published record (rubble sweep publish) carries its body compressed
         import gzip
-        import shutil
 
         tmp = d / ".body.data.tmp"
         with gzip.open(packed, "rb") as src, open(tmp, "wb") as dst:

@@ -109,7 +109,7 @@ def cmd_spinup_prepare(args) -> int:
     from .drivers import spinup
 
     rep = spinup.ensure_body(args.preset, Path(args.bodies), nprocs=args.np, seed=args.seed,
-                             force=args.force)
+                             force=args.force, prep_segment=args.prep_segment)
     print(json.dumps(rep, indent=2))
     return 0
 
@@ -162,6 +162,10 @@ def add_spinup(sub) -> None:
     q.add_argument("--bodies", default="bodies", help="directory of prepared bodies")
     q.add_argument("--seed", type=int, default=1)
     q.add_argument("--force", action="store_true", help="prepare again even if cached")
+    q.add_argument("--prep-segment", type=int, default=None, metavar="N",
+                   help="steps per piece of the collapse and of the settling hold (default: "
+                        "the preset's; 0: one run each). A preparation killed part-way goes on "
+                        "from its last piece when the same command runs again")
     _np(q)
     q.set_defaults(func=cmd_spinup_prepare)
 

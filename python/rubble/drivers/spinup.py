@@ -15,6 +15,7 @@ rate, then hold), and bisects between "creeps" and "stable" (:mod:`rubble.analys
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import re
@@ -40,9 +41,13 @@ def deck_path(name: str = "in.spinup") -> Path:
 
 
 def ensure_body(preset: str, bodies_dir: Path, nprocs: int = 1, seed: Optional[int] = None,
-                force: bool = False, log=print) -> dict:
+                force: bool = False, log=print, prep_segment: Optional[int] = None) -> dict:
     """Prepare the body of ``preset`` unless ``bodies_dir/<preset>`` already holds one (of
-    ``seed``, when given; None takes the cached body of any seed, or prepares seed 1)."""
+    ``seed``, when given; None takes the cached body of any seed, or prepares seed 1).
+
+    A preparation killed part-way (its collapse or its settling hold) continues from its last
+    piece when this is called again. ``prep_segment`` overrides the preset's piece length
+    (:class:`rubble.bodies.BodyPreset`; 0: one run per stage)."""
     rep = None if force else bodies.load_report(bodies_dir, preset)
     if rep is not None and (seed is None or rep.get("seed", seed) == seed):
         if "kn_factor" not in rep:    # prepared before the settled overlap was measured
@@ -50,7 +55,10 @@ def ensure_body(preset: str, bodies_dir: Path, nprocs: int = 1, seed: Optional[i
         log(f"[spinup] using the cached body {bodies_dir / preset} ({rep['n']} particles, "
             f"eta_B {rep['eta_B']:.3f}, CN {rep['cn']:.2f}, kn_factor {rep['kn_factor']:.3f})")
         return rep
-    return bodies.prepare(preset, bodies_dir, seed=1 if seed is None else seed, nprocs=nprocs,
+    p = bodies.PRESETS[preset]
+    if prep_segment is not None:
+        p = dataclasses.replace(p, prep_segment=int(prep_segment))
+    return bodies.prepare(p, bodies_dir, seed=1 if seed is None else seed, nprocs=nprocs,
                           log=log)
 
 
@@ -126,8 +134,17 @@ def _append_piece(src: Path, dst: Path, skip_step: Optional[int]) -> None:
 
 
 def run_segments(rundir: Path, variables: Mapping[str, object], nprocs: int = 1,
-                 segment: int = SEGMENT_STEPS, screen: bool = False, log=print) -> float:
+                 segment: int = SEGMENT_STEPS, screen: bool = False, log=print,
+                 deck: Optional[Path] = None, prefix: str = "spinup",
+                 stale: str = "error") -> float:
     """Run ``in.spinup`` in ``rundir`` as a chain of pieces of ``segment`` steps, resumably.
+
+    ``deck`` and ``prefix`` name another deck that follows the same protocol (variables
+    ``segment`` and ``restart_from``; a piece writes ``restart/seg.<step>.rst`` and prints
+    ``<prefix>: segment ends at step N``, the last one ``<prefix>: done at step N``), as
+    ``inputs/spinup/in.prepare`` does for the collapse of a body. A ``rundir`` that holds a run
+    with other variables, ranks or piece length is an error (``stale="error"``) or is emptied and
+    run afresh (``stale="restart"``: a scratch directory, such as a body's collapse).
 
     Each piece is one LAMMPS run that starts from the restart file the previous piece wrote at
     its end (``restart/seg.<step>.rst``, ``clock keep``; the first piece starts as
@@ -147,6 +164,10 @@ def run_segments(rundir: Path, variables: Mapping[str, object], nprocs: int = 1,
     key = dict(variables=v, nprocs=nprocs, segment=int(segment))
     man_path = rundir / MANIFEST
     man = json.loads(man_path.read_text()) if man_path.is_file() else None
+    if man is not None and {k: man.get(k) for k in key} != key and stale == "restart":
+        shutil.rmtree(rundir)
+        rundir.mkdir(parents=True)
+        man = None
     if man is not None and {k: man.get(k) for k in key} != key:
         raise ValueError(f"{rundir} holds a run with other variables, ranks or segment length "
                          f"({man_path}); remove the directory or use another one")
@@ -169,14 +190,14 @@ def run_segments(rundir: Path, variables: Mapping[str, object], nprocs: int = 1,
         if pieces:
             start = pieces[-1]["end_step"]
             pv.update(restart_from=str((rundir / pieces[-1]["restart"]).resolve()), clock="keep")
-            log(f"[spinup] {rundir}: piece {len(pieces) + 1} from step {start}")
+            log(f"[{prefix}] {rundir}: piece {len(pieces) + 1} from step {start}")
         t0 = time.time()
-        run_deck(deck_path(), pv, nprocs=nprocs, cwd=rundir, log=PIECE_FILES["log.lammps"],
-                 screen=screen)
+        run_deck(deck or deck_path(), pv, nprocs=nprocs, cwd=rundir,
+                 log=PIECE_FILES["log.lammps"], screen=screen)
         wall = time.time() - t0
         text = (rundir / PIECE_FILES["log.lammps"]).read_text()
-        ends = re.findall(r"^spinup: segment ends at step (\d+)", text, re.M)
-        finished = re.search(r"^spinup: done at step", text, re.M) is not None
+        ends = re.findall(rf"^{prefix}: segment ends at step (\d+)", text, re.M)
+        finished = re.search(rf"^{prefix}: done at step", text, re.M) is not None
         if not ends and not finished:
             raise RuntimeError(f"{rundir / PIECE_FILES['log.lammps']}: the piece ended without "
                                "'segment ends' or 'done'")

@@ -566,6 +566,38 @@ def test_collect_shows_table1_only_for_the_sets_it_publishes(tmp_path):
     assert (tmp_path / "triaxial_cohesion.png").stat().st_size > 1000
 
 
+@pytest.mark.unit
+def test_spinup_cases_give_the_scatter_between_body_seeds(tmp_path):
+    """spinup_cases.md: cases that differ only in body_seed (the study's case on bodies of
+    seeds 1-3) get a section with each body's statistics and the mean, sample standard
+    deviation and range of T_c and of the disruption period; a case without a second seed
+    gets none."""
+    base = dict(mu_s=0.5, beta=0.5, c=0.0, rho_bulk=2400.0, rho_p=3300.0)
+    cases = [dict(base, body_seed=k) for k in (3, 1, 2)] + [dict(base, c=100.0)]
+    tc, td = {1: 2.5, 2: 2.6, 3: 2.7}, {1: 2.0, 2: 2.2, 3: 2.1}
+    res = [dict(T_c=tc[k], T_c_s=tc[k] * 3600, T_disruption_h=td[k], body_n=4900 + k,
+                eta_B_radical=0.59, body_cn=5.9, body_alpha1=0.89,
+                body_fabric_anisotropy=0.05) for k in (3, 1, 2)] + [dict(T_c=2.4, T_c_s=8640.0)]
+    sweep.write_json_atomic(tmp_path / "sweep.json", dict(kind="spinup", runner=None,
+                                                          preset="low", cases=cases))
+    for c, r in zip(cases, res):
+        sweep.write_json_atomic(sweep.result_path(tmp_path, c), dict(params=c, result=r))
+    sweep.collect(tmp_path)
+    text = (tmp_path / "spinup_cases.md").read_text()
+    assert text.count("## Scatter between bodies") == 1
+    sec = text[text.index("## Scatter between bodies"):]
+    assert "c 0 Pa, rho_B 2.4 g/cc" in sec.splitlines()[0]
+    rows = [ln for ln in sec.splitlines() if ln.startswith("| ") and ln[2].isdigit()]
+    # one row per seed, in seed order, with the body's particle count
+    assert [r.split("|")[1].strip() for r in rows] == ["1", "2", "3"]
+    assert [r.split("|")[2].strip() for r in rows] == ["4901", "4902", "4903"]
+    # 2.5, 2.6, 2.7 h: mean 2.6, sample standard deviation 0.1 (3.8%); 2.0, 2.2, 2.1: 0.1
+    assert "T_c over 3 bodies: mean 2.600 h, sample standard deviation 0.100 h (3.8%), " \
+           "range 2.500-2.700 h." in sec
+    assert "disruption period over 3 bodies: mean 2.100 h, sample standard deviation " \
+           "0.100 h (4.8%)" in sec
+
+
 @pytest.mark.lammps
 def test_spinup_cases_table_names_optional_keys_and_the_bracket(tmp_path):
     """spinup_cases.md: a column per optional grid key the sweep sets (here the path's rate,

@@ -299,7 +299,66 @@ def _write_spinup_cases(outdir: Path, results: List[dict], n_cases: int) -> None
               "particles or more; I1, sqrt(J2): the failure RVE "
               "of the last stable hold (for c = 0 the RVE with the largest sqrt(J2)/I1); phi of "
               "the point: s = sqrt(J2)/I1 read as a Drucker-Prager slope through the origin."]
+    lines += _body_scatter(results)
     (outdir / "spinup_cases.md").write_text("\n".join(lines) + "\n")
+
+
+def body_scatter(results: List[dict]) -> List[dict]:
+    """The scatter of T_c between bodies prepared from different seeds: for each set of cases
+    that differ only in ``body_seed`` (at least two seeds, T_c found), the seeds, each body's
+    statistics, and the mean, sample standard deviation and range of T_c and of the disruption
+    period (h)."""
+    groups: Dict[tuple, List[dict]] = {}
+    for r in results:
+        if r["result"].get("T_c") is None:
+            continue
+        key = tuple(sorted((k, v) for k, v in r["params"].items() if k != "body_seed"))
+        groups.setdefault(key, []).append(r)
+    out = []
+    for key, rs in groups.items():
+        seeds = [int(r["params"].get("body_seed", 1)) for r in rs]
+        if len(set(seeds)) < 2:
+            continue
+        rs = [r for _, r in sorted(zip(seeds, rs), key=lambda t: t[0])]
+        g = dict(params=dict(key), seeds=sorted(seeds), bodies=[], n=len(rs))
+        for name, field in (("T_c", "T_c"), ("T_d", "T_disruption_h")):
+            v = np.array([r["result"][field] for r in rs if r["result"].get(field) is not None])
+            if len(v):
+                g[name] = dict(mean=float(v.mean()), std=float(v.std(ddof=1)) if len(v) > 1
+                               else float("nan"), min=float(v.min()), max=float(v.max()))
+        for r in rs:
+            res = r["result"]
+            g["bodies"].append(dict(seed=int(r["params"].get("body_seed", 1)),
+                                    n=res.get("body_n"), eta_B=res.get("eta_B_radical"),
+                                    cn=res.get("body_cn"), alpha1=res.get("body_alpha1"),
+                                    anisotropy=res.get("body_fabric_anisotropy"),
+                                    T_c=res["T_c"], T_d=res.get("T_disruption_h")))
+        out.append(g)
+    return out
+
+
+def _body_scatter(results: List[dict]) -> List[str]:
+    """spinup_cases.md's section on the scatter between bodies (:func:`body_scatter`)."""
+    lines = []
+    for g in body_scatter(results):
+        p = g["params"]
+        lines += ["", f"## Scatter between bodies: mu_S {p['mu_s']:g}, beta {p['beta']:g}, "
+                  f"c {p.get('c', 0):g} Pa, rho_B {p['rho_bulk'] / 1e3:g} g/cc",
+                  "", "| body seed | particles | eta_B (radical) | CN | alpha_1 | fabric "
+                  "anisotropy | T_c (h) | disruption (h) |", "|" + "---:|" * 8]
+        for b in g["bodies"]:
+            lines.append("| " + " | ".join([str(b["seed"]), _fmt(b["n"], "d"),
+                                            _fmt(b["eta_B"], ".3f"), _fmt(b["cn"], ".2f"),
+                                            _fmt(b["alpha1"], ".3f"), _fmt(b["anisotropy"], ".3f"),
+                                            _fmt(b["T_c"], ".3f"), _fmt(b["T_d"], ".3f")]) + " |")
+        for name, label in (("T_c", "T_c"), ("T_d", "disruption period")):
+            if name in g:
+                st = g[name]
+                lines.append(f"\n{label} over {g['n']} bodies: mean {st['mean']:.3f} h, "
+                             f"sample standard deviation {st['std']:.3f} h "
+                             f"({100 * st['std'] / st['mean']:.1f}%), range "
+                             f"{st['min']:.3f}-{st['max']:.3f} h.")
+    return lines
 
 
 def _true_density(r: dict) -> float:

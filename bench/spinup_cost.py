@@ -162,7 +162,9 @@ def main(argv=None) -> int:
               f"| {100 * b['gravity'] / b['loop']:.1f}% | {1e3 * b['evals'] / b['steps']:.2f} |")
 
     # projections
-    sp = SPINUP_PRESETS[{"paper": "paper", "low": "low"}.get(a.preset, "test")]
+    # (the high body has no sweep preset of its own: it is the paper's study at the study's
+    # higher resolution, so its path runs at the paper preset's rate and holds)
+    sp = SPINUP_PRESETS[{"paper": "paper", "high": "paper", "low": "low"}.get(a.preset, "test")]
     rate, hold_time = sp.rate, sp.hold_time
     t1, t2 = (rows[n]["loop"] / rows[n]["steps"] for n in (1, 2))
     b_fix = max(2.0 * t2 - t1, 0.0)

@@ -29,6 +29,8 @@ def main() -> int:
     ap.add_argument("--preset", default=None)
     ap.add_argument("--rates", type=float, nargs="+", default=None)
     ap.add_argument("--sigma3", type=float, default=100e3)
+    ap.add_argument("--mu-s", type=float, default=0.5, help="interparticle friction (default 0.5)")
+    ap.add_argument("--beta", type=float, default=0.5, help="shape parameter (default 0.5)")
     ap.add_argument("--strain-max", type=float, default=None)
     ap.add_argument("-np", type=int, default=2)
     ap.add_argument("--outdir", default=None)
@@ -48,7 +50,8 @@ def main() -> int:
     rows = []
     for rate in sorted(rates, reverse=True):
         # samples a fixed strain apart at every rate (run_test's thermo_interval)
-        r = T.run_test(spec, sigma3=a.sigma3, rate=rate, strain_max=strain, nprocs=a.np)
+        r = T.run_test(spec, mu_s=a.mu_s, beta=a.beta, sigma3=a.sigma3, rate=rate,
+                       strain_max=strain, nprocs=a.np)
         i1, sj = r.test.failure_invariants
         nsteps = r.shear_final.get("step", 0.0)
         rows.append(dict(rate=rate, I=T.inertial_number(rate, a.sigma3), q=r.test.peak["q"],

@@ -248,9 +248,10 @@ def _pieces_running(rundir: Path, done: int) -> bool:
 @pytest.mark.slow
 def test_a_killed_body_preparation_resumes_to_the_same_body(tmp_path):
     """A body preparation in pieces (the tiny body in pieces of 3,000 steps), killed in the
-    middle of its collapse and again in the middle of its settling hold, then run again with the
-    same command, goes on from its last pieces and gives the same body and report, to the last
-    digit, as the same preparation run without interruption."""
+    middle of its collapse, parked (`rubble spinup park`) and run on from a copy elsewhere,
+    killed there in the middle of its settling hold, then finished both in place and from a
+    second parked copy, gives the same body and report, to the last digit, as the same
+    preparation run without interruption; the packed logs name no path of the machine."""
     def args(bodies):
         return ["spinup", "prepare", "--preset", "tiny", "--bodies", str(bodies),
                 "--prep-segment", "3000", "-np", "1"]
@@ -258,9 +259,8 @@ def test_a_killed_body_preparation_resumes_to_the_same_body(tmp_path):
     r = rubble_cli(args(tmp_path / "ref"), tmp_path)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
     want = json.loads((tmp_path / "ref/tiny/report.json").read_text())
+    want_body = (tmp_path / "ref/tiny/body.data").read_bytes()
     assert want["prep_segment"] == 3000 and want["kn_factor"] > 0
-    body = tmp_path / "killed" / "tiny"
-    collapse, settle = body / "collapse", body / "settle"
 
     def running(d, done, marker):
         man, piece = d / "segments.json", d / "log.piece.lammps"
@@ -270,25 +270,54 @@ def test_a_killed_body_preparation_resumes_to_the_same_body(tmp_path):
         except (ValueError, OSError):
             return False
 
-    # killed in its collapse's third piece (the collapse is 12,202 steps: five pieces)
-    assert _run_until(args(tmp_path / "killed"), tmp_path,
-                      lambda: running(collapse, 2, "Step"))
-    assert not (body / "report.json").exists()
-    done = len(json.loads((collapse / "segments.json").read_text())["pieces"])
-    # killed in the settling hold (6,242 steps: three pieces), after its first piece
-    with open(tmp_path / "second.log", "w") as fh:
-        assert _run_until(args(tmp_path / "killed"), tmp_path,
-                          lambda: running(settle, 1, "spinup: step"), stdout=fh)
-    second = (tmp_path / "second.log").read_text()
-    # the second attempt went on from the collapse's last piece, not from its start
-    assert f"piece {done + 1} from step {3000 * done}" in second
-    assert "kn_factor" not in json.loads((body / "report.json").read_text())
-    r = rubble_cli(args(tmp_path / "killed"), tmp_path)
+    def park(bodies, to):
+        r = rubble_cli(["spinup", "park", "--preset", "tiny", "--bodies", str(bodies), "--to",
+                        str(to)], tmp_path)
+        assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+        tar_path = to / "tiny" / "prep.tar.gz"
+        with tarfile.open(tar_path) as tar:
+            for m in tar.getmembers():
+                assert str(tmp_path) not in tar.extractfile(m).read().decode("latin-1"), m.name
+        return tar_path
+
+    # A: killed in its collapse's third piece (the collapse is 12,202 steps: five pieces)
+    a = tmp_path / "A" / "tiny"
+    assert _run_until(args(tmp_path / "A"), tmp_path,
+                      lambda: running(a / "collapse", 2, "Step"))
+    assert not (a / "report.json").exists()
+    done = len(json.loads((a / "collapse" / "segments.json").read_text())["pieces"])
+    tar = park(tmp_path / "A", tmp_path / "P1")
+    # B: a copy elsewhere goes on from the collapse's last piece, and is killed in the settling
+    # hold (6,242 steps: three pieces) after its first piece
+    b = tmp_path / "B" / "tiny"
+    b.mkdir(parents=True)
+    shutil.copy(tar, b / "prep.tar.gz")
+    with open(tmp_path / "b.log", "w") as fh:
+        assert _run_until(args(tmp_path / "B"), tmp_path,
+                          lambda: running(b / "settle", 1, "spinup: step"), stdout=fh)
+    log = (tmp_path / "b.log").read_text()
+    assert "unpacked the parked preparation" in log
+    assert f"piece {done + 1} from step {3000 * done}" in log
+    assert "kn_factor" not in json.loads((b / "report.json").read_text())
+    tar2 = park(tmp_path / "B", tmp_path / "P2")
+    # finished in place, and from the second parked copy
+    r = rubble_cli(args(tmp_path / "B"), tmp_path)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
     assert "resuming its settling hold" in r.stdout and "settle: piece 2 from step" in r.stdout
-    assert json.loads((body / "report.json").read_text()) == want
-    assert (body / "body.data").read_bytes() == (tmp_path / "ref/tiny/body.data").read_bytes()
-    assert not collapse.exists() and not settle.exists()
+    c = tmp_path / "C" / "tiny"
+    c.mkdir(parents=True)
+    shutil.copy(tar2, c / "prep.tar.gz")
+    r = rubble_cli(args(tmp_path / "C"), tmp_path)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    assert "settle: piece 2 from step" in r.stdout
+    for body in (b, c):
+        assert json.loads((body / "report.json").read_text()) == want
+        assert (body / "body.data").read_bytes() == want_body
+        assert not (body / "collapse").exists() and not (body / "settle").exists()
+    # a finished body has nothing to park
+    r = rubble_cli(["spinup", "park", "--preset", "tiny", "--bodies", str(tmp_path / "C"),
+                    "--to", str(tmp_path / "P3")], tmp_path)
+    assert r.returncode != 0 and "no unfinished preparation" in r.stderr
 
 
 @pytest.fixture(scope="module")
@@ -790,6 +819,53 @@ def test_publish_carries_the_body_and_a_resumed_record_runs_on_it(tmp_path):
     assert (resumed / "bodies" / "low" / "body.data").read_bytes() == \
         (body / "body.data").read_bytes()
     assert bodies.params_current(resumed / "bodies" / "low" / "params.in")
+
+
+@pytest.mark.unit
+def test_publish_parks_an_unfinished_body_preparation(tmp_path):
+    """publish packs a body preparation that has not finished (here one in its collapse, and
+    another of seed 2 in its settling hold) as bodies/.../prep.tar.gz with the stage's manifest,
+    record and the restart file of its next piece, and not its older restart files; the stage
+    folders are not copied loose; once the body is finished the packed state goes."""
+    from rubble.drivers.sweep.park import unpark_preparation
+
+    src, dest = tmp_path / "sw", tmp_path / "record"
+    sweep.write_json_atomic(src / "sweep.json", dict(kind="spinup", runner=None, preset="low",
+                                                     cases=[]))
+    a = src / "bodies" / "low"
+    b = src / "bodies" / "seed2" / "low"
+    for d, stage in ((a, "collapse"), (b, "settle")):
+        (d / stage / "restart").mkdir(parents=True)
+        for step in (3000, 6000):
+            (d / stage / "restart" / f"seg.{step}.rst").write_bytes(b"state %d" % step)
+        (d / stage / "log.lammps").write_text(f"Reading restart file {d}/{stage}/restart/x\n")
+        man = dict(variables={}, nprocs=1, segment=3000, finished=False,
+                   pieces=[dict(end_step=st, restart=f"restart/seg.{st}.rst", sizes={})
+                           for st in (3000, 6000)])
+        (d / stage / "segments.json").write_text(json.dumps(man))
+    (b / "report.json").write_text(json.dumps(dict(n=10, preset="low", seed=2)))
+    (b / "body.data").write_text("carved\n")
+    sweep.publish(src, dest)
+    for d, stage in ((dest / "bodies" / "low", "collapse"),
+                     (dest / "bodies" / "seed2" / "low", "settle")):
+        assert not (d / stage).exists()
+        with tarfile.open(d / "prep.tar.gz") as tar:
+            names = set(tar.getnames())
+            assert {f"{stage}/segments.json", f"{stage}/log.lammps",
+                    f"{stage}/restart/seg.6000.rst"} <= names
+            assert f"{stage}/restart/seg.3000.rst" not in names
+            assert str(src) not in tar.extractfile(f"{stage}/log.lammps").read().decode()
+        # unpacked in the record, it is the stage folder again
+        assert unpark_preparation(d)
+        assert (d / stage / "restart" / "seg.6000.rst").read_bytes() == b"state 6000"
+    assert "report.json" in tarfile.open(dest / "bodies/seed2/low/prep.tar.gz").getnames()
+    # finished: no packed state any more
+    shutil.rmtree(b / "settle")
+    (b / "report.json").write_text(json.dumps(dict(n=10, preset="low", seed=2, kn_factor=1.5)))
+    sweep.publish(src, dest)
+    assert not (dest / "bodies" / "seed2" / "low" / "prep.tar.gz").exists()
+    assert (dest / "bodies" / "seed2" / "low" / "body.data.gz").is_file()
+    assert (dest / "bodies" / "low" / "prep.tar.gz").is_file()
 
 
 @pytest.mark.unit

@@ -417,10 +417,10 @@ def prepare(preset: str | BodyPreset = "demo", outdir: os.PathLike | str = "bodi
         f"dt {dt:.3g} s, {nsteps} + 3 x {nquench} steps on {nprocs} rank(s)")
     # in pieces of prep_segment steps (one piece for 0): run again after a kill, the collapse
     # continues from the last restart file of out/collapse and computes the same steps
+    # (paths relative to out/collapse, where the deck runs: a parked folder resumes anywhere)
     run_segments(out / "collapse",
-                 dict(cloud=str((out / "cloud.data").resolve()), kn=kn, dt=dt, nsteps=nsteps,
-                      nquench=nquench, skin=0.5 * p.r_min,
-                      out=str((out / "collapsed.dump").resolve()), seed=seed),
+                 dict(cloud="../cloud.data", kn=kn, dt=dt, nsteps=nsteps, nquench=nquench,
+                      skin=0.5 * p.r_min, out="../collapsed.dump", seed=seed),
                  nprocs=nprocs, segment=p.prep_segment, log=log,
                  deck=deck_path("spinup", "in.prepare"), prefix="prepare", stale="restart")
     fr = read_dump(out / "collapsed.dump")[-1]
@@ -476,7 +476,7 @@ def measure_stiffness(bdir: os.PathLike | str, nprocs: int = 1, log=print,
 
     The body is held at T = 4 h in the frame of fix spinup (``inputs/spinup/in.spinup``, mu_S =
     beta = 0.5, c = 0, rho_B = 2,400 kg/m^3) for ``duration`` seconds at the k_N of the rule's
-    scale (:func:`rubble.physics.contact_stiffness`), its contacts dumped every 500 steps. The
+    scale (:func:`rubble.physics.contact_stiffness`), its largest overlap recorded every 500 steps. The
     largest overlap of the frames of the second half (the median over the frames of each
     frame's largest overlap), delta_max / r_min, sets ``kn_factor =
     delta_max / (0.01 r_min)``: the springs are linear and the settled forces do not depend on k_N, so
@@ -511,11 +511,10 @@ def settled_overlap(bdir: os.PathLike | str, rho_b: float, kn: Optional[float] =
                     keep_files: bool = False, log=None) -> Tuple[float, int]:
     """The settling hold of :func:`measure_stiffness`: the body of ``bdir`` held at 4 h (material
     of SETTLE_MATERIAL, bulk density ``rho_b``) for ``duration`` seconds at ``kn`` (None: the rule
-    of its params.in), contacts dumped every 500 steps. Returns the largest overlap over the
+    of its params.in), its largest overlap recorded every 500 steps. Returns the largest over the
     frames of the second half (the median over the frames of each frame's largest), over r_min,
     and the number of steps."""
-    from .drivers.spinup import run_segments
-    from .io import iter_dump
+    from .drivers.spinup import read_path, run_segments
 
     bdir = Path(bdir)
     rep = json.loads((bdir / "report.json").read_text())
@@ -523,19 +522,23 @@ def settled_overlap(bdir: os.PathLike | str, rho_b: float, kn: Optional[float] =
         rep.get("kn_factor", 1.0) * contact_stiffness(rho_b, rep["semi_axis_a"], rep["r_min"]))
     dt = collision_time(kn_dt, rep["r_min"], rho_b, eta=rep["eta_B"]) / 30.0
     steps = int(math.ceil(duration / dt))
-    work = Path(workdir) if workdir else bdir / "settle"
+    work = (Path(workdir) if workdir else bdir / "settle").resolve()
     work.mkdir(parents=True, exist_ok=True)
-    v = dict(SETTLE_MATERIAL, rho_B=rho_b, body=str((bdir / "body.data").resolve()),
-             params=str((bdir / "params.in").resolve()), settle=1e12,
-             t_max=(steps + 0.5) * dt, t_after=0, chunk=1000, thermo_every=500, dump_every=500,
-             restart_every=10 ** 9)
+    # the largest overlap of each 500th step as a thermo column (overlap_thermo), not a dump of
+    # every contact (10 MB a frame at paper scale); the paths relative to the run's folder, so
+    # that a folder moved with its body (a parked preparation) resumes where it is
+    v = dict(SETTLE_MATERIAL, rho_B=rho_b, body=os.path.relpath(bdir / "body.data", work),
+             params=os.path.relpath(bdir / "params.in", work), settle=1e12,
+             t_max=(steps + 0.5) * dt, t_after=0, chunk=1000, thermo_every=500,
+             dump_every=10 ** 9, overlap_thermo=1, restart_every=10 ** 9)
     if kn is not None:
         v["kn"] = kn
     # in pieces of the preparation's prep_segment (one run without): resumed after a kill
     run_segments(work, v, nprocs=nprocs, segment=int(rep.get("prep_segment", 0)),
                  log=log or (lambda msg: None), stale="restart")
-    late = [float(np.max(fr["overlap"])) for fr in iter_dump(work / "contacts.dump", sort=False)
-            if fr.timestep >= steps // 2 and len(fr)]
+    th = read_path(work)
+    by_step = dict(zip(th["Step"].astype(int), th["c_ovmax"]))    # (run ends repeat a step)
+    late = [float(o) for st, o in sorted(by_step.items()) if st >= steps // 2 and o > 0.0]
     if not late:
         raise RuntimeError(f"{work}: no contacts dumped in the second half of the settling hold")
     if not keep_files:

@@ -114,6 +114,20 @@ def cmd_spinup_prepare(args) -> int:
     return 0
 
 
+def cmd_spinup_park(args) -> int:
+    from .drivers.sweep.park import PREP_PARKED, park_preparation
+
+    src = Path(args.bodies) / args.preset
+    dest = Path(args.to) / args.preset / PREP_PARKED
+    info = park_preparation(src, dest)
+    if info is None:
+        raise UserError(f"{src} holds no unfinished preparation (finished, or not started)")
+    print(f"parked {', '.join(info['packed'])} into {dest} ({info['bytes'] / 1e6:.1f} MB); "
+          f"to go on: copy it to <bodies>/{args.preset}/ and run `rubble spinup prepare "
+          f"--preset {args.preset} --bodies <bodies>` with the same -np and --prep-segment")
+    return 0
+
+
 def cmd_spinup_run(args) -> int:
     from .drivers import spinup
 
@@ -168,6 +182,15 @@ def add_spinup(sub) -> None:
                         "from its last piece when the same command runs again")
     _np(q)
     q.set_defaults(func=cmd_spinup_prepare)
+
+    q = s.add_parser("park", help="pack an unfinished body preparation to go on elsewhere",
+                     epilog="example: rubble spinup park --preset high --bodies bodies "
+                            "--to records/bodies")
+    q.add_argument("--preset", required=True, choices=sorted(PRESETS))
+    q.add_argument("--bodies", default="bodies", help="directory of prepared bodies")
+    q.add_argument("--to", required=True,
+                   help="folder to write <preset>/prep.tar.gz into (e.g. a record's bodies/)")
+    q.set_defaults(func=cmd_spinup_park)
 
     q = s.add_parser("run", help="spin a body up until it disrupts (inputs/spinup/in.spinup)",
                      epilog="example: rubble spinup run --preset demo --outdir runs/d -v c 100")

@@ -48,6 +48,11 @@ def ensure_body(preset: str, bodies_dir: Path, nprocs: int = 1, seed: Optional[i
     A preparation killed part-way (its collapse or its settling hold) continues from its last
     piece when this is called again. ``prep_segment`` overrides the preset's piece length
     (:class:`rubble.bodies.BodyPreset`; 0: one run per stage)."""
+    # a preparation parked on another machine (prep.tar.gz) goes on from its packed state
+    from .sweep.park import unpark_preparation
+
+    if unpark_preparation(Path(bodies_dir) / preset):
+        log(f"[spinup] {Path(bodies_dir) / preset}: unpacked the parked preparation")
     rep = None if force else bodies.load_report(bodies_dir, preset)
     if rep is not None and (seed is None or rep.get("seed", seed) == seed):
         if "kn_factor" not in rep:    # prepared before the settled overlap was measured

@@ -203,15 +203,31 @@ def publish(outdir: Path, dest: Path, keep_restarts: int = 4) -> dict:
         preset = SPINUP_PRESETS.get(meta.get("preset"))
         if preset is not None:
             park(result_path(outdir, c).parent, out, tol=preset.tol, keep=keep_restarts)
+    # a body preparation that has not finished (the high body takes many hours): its resume
+    # state as bodies/<preset>/prep.tar.gz (removed once the body is finished)
+    from .park import PREP_PARKED, PREP_STAGES, park_preparation
+
+    broot = outdir / "bodies"
+    started = {m.parent.parent for m in broot.rglob("segments.json")
+               if m.parent.name in PREP_STAGES} if broot.is_dir() else set()
+    carved = {r.parent for r in broot.rglob("report.json")} if broot.is_dir() else set()
+    for bdir in sorted(started | carved):
+        target = dest / "bodies" / bdir.relative_to(broot) / PREP_PARKED
+        if park_preparation(bdir, target) is None:
+            target.unlink(missing_ok=True)
     # the prepared bodies themselves (hours at the paper preset), so that a record resumed on
     # another machine runs on the same body; bodies.load_report decompresses them
-    for f in sorted((outdir / "bodies").glob("*/body.data")) if (outdir / "bodies").is_dir() else []:
-        target = dest / "bodies" / f.parent.name / "body.data.gz"
+    for f in sorted(broot.rglob("body.data")) if broot.is_dir() else []:
+        if f.parent.name in PREP_STAGES:
+            continue
+        target = dest / "bodies" / f.parent.relative_to(broot) / "body.data.gz"
         target.parent.mkdir(parents=True, exist_ok=True)
         with open(f, "rb") as src, gzip_writer(target) as gz:
             shutil.copyfileobj(src, gz)
     for sub in ("bodies", "specimens"):
         for f in sorted((outdir / sub).rglob("*.json")) if (outdir / sub).is_dir() else []:
+            if set(f.relative_to(outdir / sub).parts) & set(PREP_STAGES):
+                continue    # (a preparation's stage folders travel in prep.tar.gz)
             target = dest / sub / f.relative_to(outdir / sub)
             target.parent.mkdir(parents=True, exist_ok=True)
             rep = json.loads(f.read_text())

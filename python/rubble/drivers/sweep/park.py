@@ -1,4 +1,6 @@
-"""Carry an unfinished spin-up case to another machine: ``parked.tar.gz`` in its record.
+"""Carry an unfinished spin-up case, or an unfinished body preparation, to another machine:
+``parked.tar.gz`` in the case's record, ``prep.tar.gz`` in the body's folder (the end of this
+module).
 
 A paper-resolution case runs for longer than one job (or one session on a machine that does not
 keep its disk). Its own restart files let it resume where it was killed on the same disk
@@ -50,7 +52,8 @@ ROOT_FILE = "parked.json"
 # that parked them): unpark puts the new output directory in its place
 ROOT_TOKEN = "<outdir>"
 
-__all__ = ["PARKED", "park", "unpark", "cut_to_last_frame", "replay_bracket"]
+__all__ = ["PARKED", "park", "unpark", "cut_to_last_frame", "replay_bracket", "PREP_PARKED",
+           "park_preparation", "unpark_preparation", "preparation_unfinished"]
 
 
 def cut_to_last_frame(path: Path) -> bytes:
@@ -219,4 +222,92 @@ def unpark(case_dir: Path, src: Optional[Path] = None) -> bool:
             f.write_text(text.replace(old_root + "/", new_root + "/"))
     (tmp / "path").replace(case_dir / "path")
     shutil.rmtree(tmp)
+    return True
+
+
+# ---------------------------------------------------------------------- body preparations
+
+PREP_PARKED = "prep.tar.gz"
+PREP_STAGES = ("collapse", "settle")
+
+
+def preparation_unfinished(bdir: Path) -> bool:
+    """True when ``bdir`` (``bodies/<preset>``) holds a body preparation that has started one
+    of its resumable stages (:func:`rubble.bodies.prepare`) and has not finished."""
+    from .. import spinup as S
+
+    bdir = Path(bdir)
+    if not any((bdir / s / S.MANIFEST).is_file() for s in PREP_STAGES):
+        return False
+    rep = bdir / "report.json"
+    return not (rep.is_file() and "kn_factor" in json.loads(rep.read_text()))
+
+
+def park_preparation(bdir: Path, dest: Path) -> Optional[dict]:
+    """Pack the resume state of an unfinished body preparation in ``bdir`` into ``dest`` (a
+    ``.tar.gz``, the same state to the same bytes): the carved body and its report if the
+    collapse is done (``body.data``, ``report.json``, ``params.in``; ``collapsed.dump`` if the
+    body is not carved yet), and of each stage folder started (``collapse/``, ``settle/``) its
+    manifest, thermo record, dumps and the restart file its next piece starts from. The stage
+    folders name their files relative to themselves, so they resume wherever they are
+    unpacked; machine paths in the logs are replaced by ``<bodies>``. Returns what was packed, or
+    None when there is nothing unfinished to pack."""
+    from .. import spinup as S
+
+    bdir, dest = Path(bdir), Path(dest)
+    if not preparation_unfinished(bdir):
+        return None
+    root = str(bdir.resolve())
+    packed = []
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dest.with_name(f".{dest.name}.tmp")
+    with gzip_writer(tmp) as gz, \
+            tarfile.open(fileobj=gz, mode="w", format=tarfile.PAX_FORMAT) as tar:
+        for name in ("report.json", "params.in", "body.data", "collapsed.dump"):
+            if name == "collapsed.dump" and (bdir / "body.data").is_file():
+                continue
+            if (bdir / name).is_file():
+                _add(tar, name, (bdir / name).read_bytes())
+                packed.append(name)
+        for stage in PREP_STAGES:
+            d = bdir / stage
+            man_path = d / S.MANIFEST
+            if not man_path.is_file():
+                continue
+            man = json.loads(man_path.read_text())
+            _add(tar, f"{stage}/{S.MANIFEST}", man_path.read_bytes())
+            for name in S.PIECE_FILES:
+                if (d / name).is_file():
+                    data = (d / name).read_bytes()
+                    if name.endswith(".lammps"):
+                        data = data.replace(root.encode(), b"<bodies>")
+                        data = re.sub(rb"^(Loaded \d+ plugins? from ).*$",
+                                      rb"\1<plugin folder>", data, flags=re.M)
+                        data = re.sub(rb"(read_restart |Reading restart file ).*?/restart/",
+                                      rb"\1<stage>/restart/", data)
+                    _add(tar, f"{stage}/{name}", data)
+            if not man.get("finished") and man["pieces"]:
+                seg = man["pieces"][-1]["restart"]
+                _add(tar, f"{stage}/{seg}", (d / seg).read_bytes())
+            packed.append(f"{stage}: {len(man['pieces'])} pieces"
+                          + (", finished" if man.get("finished") else ""))
+    tmp.replace(dest)
+    return dict(packed=packed, bytes=dest.stat().st_size)
+
+
+def unpark_preparation(bdir: Path) -> bool:
+    """Unpack ``bdir/prep.tar.gz`` (:func:`park_preparation`) unless a stage folder is there
+    already or the body is finished; returns True when it unpacked."""
+    bdir = Path(bdir)
+    src = bdir / PREP_PARKED
+    if not src.is_file() or any((bdir / s).exists() for s in PREP_STAGES):
+        return False
+    rep = bdir / "report.json"
+    if rep.is_file() and "kn_factor" in json.loads(rep.read_text()):
+        return False
+    with tarfile.open(src, "r:gz") as tar:
+        for m in tar.getmembers():
+            if not m.isfile() or m.name.startswith("/") or ".." in Path(m.name).parts:
+                raise ValueError(f"{src}: unexpected member {m.name}")
+        tar.extractall(bdir, **({"filter": "data"} if hasattr(tarfile, "data_filter") else {}))
     return True

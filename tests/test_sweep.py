@@ -766,11 +766,24 @@ def test_publish_copies_the_record_with_compact_curves_and_collects_it(tmp_path)
     (src / "specimens").mkdir()
     (src / "specimens" / "specimen_tiny.json").write_text(json.dumps(dict(
         packing=0.58, specimen=str(src / "specimens" / "specimen_tiny.in"))))
+    (src / "specimens" / "specimen_tiny.in").write_text("read_data specimen_tiny.data\n")
+    spec_data = "".join(f"{i} 1 0.012 3000 {i * 1e-3:.6f} 0 0\n" for i in range(1, 3001))
+    (src / "specimens" / "specimen_tiny.data").write_text("specimen\n\n" + spec_data)
     agg = sweep.publish(src, dest)
     assert agg["n_results"] == 3 and (dest / "triaxial_table.md").is_file()
     # the record names the specimen file inside itself, not by the path where the sweep ran
     rep = json.loads((dest / "specimens" / "specimen_tiny.json").read_text())
     assert rep == dict(packing=0.58, specimen="specimens/specimen_tiny.in")
+    # and carries the specimen itself, compressed; a case of the record copied elsewhere runs
+    # on it (unpack_specimen) instead of preparing another
+    assert not (dest / "specimens" / "specimen_tiny.data").exists()
+    assert (dest / "specimens" / "specimen_tiny.data.gz").stat().st_size < len(spec_data) / 3
+    copy = tmp_path / "copy"
+    shutil.copytree(dest / "specimens", copy)
+    assert sweep.unpack_specimen(copy / "specimen_tiny.in")
+    assert (copy / "specimen_tiny.data").read_bytes() == \
+        (src / "specimens" / "specimen_tiny.data").read_bytes()
+    assert not sweep.unpack_specimen(copy / "specimen_small.in")
     back = triaxial.read_curve(sweep.result_path(dest, cases[0]).parent / "curve.csv.gz")
     assert tuple(back) == tuple(c for c in PUBLISHED_CURVE_COLUMNS if c in back)
     assert "packing" not in back and "time" not in back

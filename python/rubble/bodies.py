@@ -62,6 +62,9 @@ class BodyPreset:
         > 0: the collapse and the settling hold run in pieces of this many steps, each ending
         in a restart file, so that a preparation killed part-way continues from its last piece
         when it is run again (:func:`rubble.drivers.spinup.run_segments`); 0: one run each.
+    collapse_gravity : (mode, theta, tol)
+        fix gravity/tree's mode, opening angle and error-controlled refresh during the collapse
+        (``in.prepare``; the default: the tree at 0.6 with a fresh field every step).
     """
 
     name: str
@@ -70,6 +73,7 @@ class BodyPreset:
     c_over_a: float = 0.9
     rho_p_prep: float = 3300.0
     prep_segment: int = 0
+    collapse_gravity: Tuple[str, float, float] = ("tree", 0.6, 0.0)
 
     @property
     def r_max(self) -> float:
@@ -353,6 +357,35 @@ def lattice_ball(radius: float, r: float, overlap: float = 0.0, c_over_a: float 
 
 # --------------------------------------------------------------------------------- the procedure
 
+def _collapse_gravity_variables(p: BodyPreset) -> dict:
+    """in.prepare's gravity variables for a preset: none for the default (the deck's own)."""
+    if p.collapse_gravity == BodyPreset.collapse_gravity:
+        return {}
+    mode, theta, tol = p.collapse_gravity
+    return dict(grav_mode=mode, theta=theta, grav_tol=tol)
+
+
+def collapse_plan(p: BodyPreset, seed: int = 1, packing: float = 0.25) -> dict:
+    """Stage 1 of :func:`prepare` before it runs: the cloud (``x``, ``radii``: radii from the
+    power law, placed at random at solid fraction ``packing``; ``n_cloud`` particles, enough
+    that the ellipsoid fits inside the collapsed ball with a margin) and the collapse's contact
+    model and length: ``kn`` for ~1% overlap at rest (impacts overlap more, briefly), ``dt`` =
+    tau / 30, the free-fall time ``t_ff`` of the cloud, ``nsteps`` for 2.5 t_ff and
+    ``nquench`` for each of the three quenches of 0.3 t_ff."""
+    rng = np.random.default_rng(seed)
+    eta_guess = 0.58
+    R_ball = p.a + 2.0 * p.r_max
+    mean_r3 = _powerlaw_moment(p.r_min, p.r_max, 3)
+    n_cloud = int(math.ceil(eta_guess * R_ball ** 3 / mean_r3))
+    radii = powerlaw_radii(n_cloud, p.r_min, p.r_max, rng=rng)
+    x, radii, _R_cloud = random_cloud(radii, packing, rng)
+    kn = contact_stiffness(p.rho_p_prep * eta_guess, R_ball, p.r_min)
+    dt = collision_time(kn, p.r_min, p.rho_p_prep, eps_n=0.1) / 30.0
+    t_ff = math.sqrt(3.0 * math.pi / (32.0 * G * p.rho_p_prep * packing))
+    return dict(x=x, radii=radii, n_cloud=n_cloud, kn=kn, dt=dt, t_ff=t_ff,
+                nsteps=int(math.ceil(2.5 * t_ff / dt)), nquench=int(math.ceil(0.3 * t_ff / dt)))
+
+
 def prepare(preset: str | BodyPreset = "demo", outdir: os.PathLike | str = "bodies",
             seed: int = 1, nprocs: int = 1, packing: float = 0.25, log=print,
             keep_files: bool = False, measure: bool = True) -> dict:
@@ -392,35 +425,23 @@ def prepare(preset: str | BodyPreset = "demo", outdir: os.PathLike | str = "bodi
         if (rep.get("preset"), rep.get("seed"), rep.get("prep_segment", 0)) == (
                 p.name, seed, p.prep_segment):
             return measure_stiffness(out, nprocs=nprocs, log=log, keep_files=keep_files)
-    rng = np.random.default_rng(seed)
-
-    # stage 1: cloud big enough that the ellipsoid fits inside the collapsed ball with a margin
-    eta_guess = 0.58
-    R_ball = p.a + 2.0 * p.r_max
-    mean_r3 = _powerlaw_moment(p.r_min, p.r_max, 3)
-    n_cloud = int(math.ceil(eta_guess * R_ball ** 3 / mean_r3))
-    radii = powerlaw_radii(n_cloud, p.r_min, p.r_max, rng=rng)
-    log(f"[prepare {p.name}] stage 1: {n_cloud} particles, radii {p.r_min:g}-{p.r_max:g} m, "
-        f"random cloud at solid fraction {packing}")
-    x, radii, R_cloud = random_cloud(radii, packing, rng)
-    write_data(out / "cloud.data", x, radii, p.rho_p_prep, pad=2 * p.r_max,
+    # stage 1: the cloud and the collapse's contact model and steps
+    plan = collapse_plan(p, seed, packing)
+    log(f"[prepare {p.name}] stage 1: {plan['n_cloud']} particles, radii {p.r_min:g}-"
+        f"{p.r_max:g} m, random cloud at solid fraction {packing}")
+    write_data(out / "cloud.data", plan["x"], plan["radii"], p.rho_p_prep, pad=2 * p.r_max,
                title=f"USER-RUBBLE cloud, preset {p.name}, seed {seed}")
-    # contact model of the collapse: k_N for ~1% overlap at rest; impacts overlap more, briefly
-    kn = contact_stiffness(p.rho_p_prep * eta_guess, R_ball, p.r_min)
-    tau = collision_time(kn, p.r_min, p.rho_p_prep, eps_n=0.1)
-    dt = tau / 30.0
-    rho_cloud = p.rho_p_prep * packing
-    t_ff = math.sqrt(3.0 * math.pi / (32.0 * G * rho_cloud))
-    nsteps = int(math.ceil(2.5 * t_ff / dt))
-    nquench = int(math.ceil(0.3 * t_ff / dt))
-    log(f"[prepare {p.name}] collapse: free-fall time {t_ff:.0f} s, k_N {kn:.3g} N/m, "
+    n_cloud, kn, dt = plan["n_cloud"], plan["kn"], plan["dt"]
+    nsteps, nquench = plan["nsteps"], plan["nquench"]
+    log(f"[prepare {p.name}] collapse: free-fall time {plan['t_ff']:.0f} s, k_N {kn:.3g} N/m, "
         f"dt {dt:.3g} s, {nsteps} + 3 x {nquench} steps on {nprocs} rank(s)")
     # in pieces of prep_segment steps (one piece for 0): run again after a kill, the collapse
     # continues from the last restart file of out/collapse and computes the same steps
     # (paths relative to out/collapse, where the deck runs: a parked folder resumes anywhere)
     run_segments(out / "collapse",
                  dict(cloud="../cloud.data", kn=kn, dt=dt, nsteps=nsteps, nquench=nquench,
-                      skin=0.5 * p.r_min, out="../collapsed.dump", seed=seed),
+                      skin=0.5 * p.r_min, out="../collapsed.dump", seed=seed,
+                      **_collapse_gravity_variables(p)),
                  nprocs=nprocs, segment=p.prep_segment, log=log,
                  deck=deck_path("spinup", "in.prepare"), prefix="prepare", stale="restart")
     fr = read_dump(out / "collapsed.dump")[-1]
@@ -443,6 +464,8 @@ def prepare(preset: str | BodyPreset = "demo", outdir: os.PathLike | str = "bodi
     rep = body_report(xb, rb, mb)
     rep.update(preset=p.name, seed=seed, n_cloud=n_cloud, semi_axis_a=p.a,
                c_over_a=p.c_over_a, kn_collapse=kn, dt_collapse=dt)
+    if p.collapse_gravity != BodyPreset.collapse_gravity:
+        rep["collapse_gravity"] = list(p.collapse_gravity)
     if p.prep_segment:
         rep["prep_segment"] = p.prep_segment    # the settling hold runs in pieces too
     log(f"[prepare {p.name}] stage 2: {rep['n']} particles carved, eta_B {rep['eta_B']:.3f} "

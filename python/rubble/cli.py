@@ -109,7 +109,8 @@ def cmd_spinup_prepare(args) -> int:
     from .drivers import spinup
 
     rep = spinup.ensure_body(args.preset, Path(args.bodies), nprocs=args.np, seed=args.seed,
-                             force=args.force, prep_segment=args.prep_segment)
+                             force=args.force, prep_segment=args.prep_segment,
+                             collapse_gravity=args.collapse_gravity)
     print(json.dumps(rep, indent=2))
     return 0
 
@@ -180,6 +181,9 @@ def add_spinup(sub) -> None:
                    help="steps per piece of the collapse and of the settling hold (default: "
                         "the preset's; 0: one run each). A preparation killed part-way goes on "
                         "from its last piece when the same command runs again")
+    q.add_argument("--collapse-gravity", nargs=3, default=None, metavar=("MODE", "THETA", "TOL"),
+                   help="fix gravity/tree's mode (tree, fmm), opening angle and refresh "
+                        "tolerance during the collapse (default: the preset's)")
     _np(q)
     q.set_defaults(func=cmd_spinup_prepare)
 

@@ -41,13 +41,15 @@ def deck_path(name: str = "in.spinup") -> Path:
 
 
 def ensure_body(preset: str, bodies_dir: Path, nprocs: int = 1, seed: Optional[int] = None,
-                force: bool = False, log=print, prep_segment: Optional[int] = None) -> dict:
+                force: bool = False, log=print, prep_segment: Optional[int] = None,
+                collapse_gravity: Optional[tuple] = None) -> dict:
     """Prepare the body of ``preset`` unless ``bodies_dir/<preset>`` already holds one (of
     ``seed``, when given; None takes the cached body of any seed, or prepares seed 1).
 
     A preparation killed part-way (its collapse or its settling hold) continues from its last
     piece when this is called again. ``prep_segment`` overrides the preset's piece length
-    (:class:`rubble.bodies.BodyPreset`; 0: one run per stage)."""
+    (:class:`rubble.bodies.BodyPreset`; 0: one run per stage), ``collapse_gravity`` its
+    (mode, theta, tol) of the gravity field during the collapse."""
     # a preparation parked on another machine (prep.tar.gz) goes on from its packed state
     from .sweep.park import unpark_preparation
 
@@ -63,6 +65,9 @@ def ensure_body(preset: str, bodies_dir: Path, nprocs: int = 1, seed: Optional[i
     p = bodies.PRESETS[preset]
     if prep_segment is not None:
         p = dataclasses.replace(p, prep_segment=int(prep_segment))
+    if collapse_gravity is not None:
+        mode, theta, tol = collapse_gravity
+        p = dataclasses.replace(p, collapse_gravity=(str(mode), float(theta), float(tol)))
     return bodies.prepare(p, bodies_dir, seed=1 if seed is None else seed, nprocs=nprocs,
                           log=log)
 

@@ -34,7 +34,8 @@ and returning a JSON-able dict):
 from __future__ import annotations
 
 
-from .cases import PRESETS, SPINUP_PRESETS, TRIAXIAL_PRESETS, failure_point, spinup_case, triaxial_case
+from .cases import (PRESETS, SPINUP_PRESETS, TRIAXIAL_PRESETS, failure_point, spinup_case,
+                    triaxial_case, unpack_specimen)
 from .collect import (body_semi_axes, collect, compare, finished_results, publish,
                       theory_figure)
 from .grid import (OPTIONAL_KEYS, REQUIRED_KEYS, SLIP_RULES, SPINUP_DENSITIES,
@@ -45,6 +46,7 @@ from .run import (RUNNERS, Progress, check_sweep, resolve_runner, result_path, r
                   run_sweep, write_json_atomic, write_slurm)
 
 __all__ = ["SPINUP_PRESETS", "TRIAXIAL_PRESETS", "failure_point", "spinup_case", "triaxial_case",
+           "unpack_specimen",
            "body_semi_axes", "collect", "compare", "finished_results", "publish",
            "theory_figure",
            "OPTIONAL_KEYS", "PRESETS",

@@ -87,6 +87,23 @@ if set(PRESETS) != set(SPINUP_PRESETS):
     raise ImportError("the triaxial and spin-up sweep presets must have the same names")
 
 
+def unpack_specimen(spec: Path) -> bool:
+    """True when the specimen ``specimen_<preset>.in`` is ready to run: its ``.data`` is there,
+    or is restored from the ``.data.gz`` a published record carries (rubble sweep publish)."""
+    import gzip
+    import shutil
+
+    spec = Path(spec)
+    data = spec.with_suffix(".data")
+    packed = Path(f"{data}.gz")
+    if spec.is_file() and not data.is_file() and packed.is_file():
+        tmp = data.with_name(f".{data.name}.tmp")
+        with gzip.open(packed, "rb") as src, open(tmp, "wb") as dst:
+            shutil.copyfileobj(src, dst)
+        tmp.replace(data)
+    return spec.is_file() and data.is_file()
+
+
 def triaxial_case(params: dict, preset: str, workdir: Path, nprocs: int) -> dict:
     """One drained triaxial test (one confining pressure) on the preset's shared specimen."""
     from .. import triaxial as T
@@ -97,7 +114,7 @@ def triaxial_case(params: dict, preset: str, workdir: Path, nprocs: int) -> dict
     shared = Path(workdir).parents[1] / "specimens"
     spec = shared / f"specimen_{spec_preset}.in"
     with _FileLock(shared / ".lock"):
-        if not spec.is_file():
+        if not unpack_specimen(spec):
             T.prepare(spec_preset, shared, seed=1, nprocs=nprocs)
     rep = T.specimen_report(spec)
     if rep is None or rep.get("mu_prep") != T.MU_PREP:

@@ -155,8 +155,10 @@ def publish(outdir: Path, dest: Path, keep_restarts: int = 4) -> dict:
     triaxial case: the columns of :data:`PUBLISHED_CURVE_COLUMNS`, every sample of the dense
     start of the shear stage and at most :data:`PUBLISHED_CURVE_ROWS` of the rest, 8 digits), the
     prepared bodies' and specimens' reports (their statistics; the theory figure takes the body's
-    shape from its report) and each body's ``body.data`` as ``body.data.gz`` (the same body for a
-    resumed record), and for each unfinished spin-up case that has started its path, its
+    shape from its report), each body's ``body.data`` as ``body.data.gz`` and each triaxial
+    specimen as ``specimen_<preset>.in`` and ``.data.gz`` (the same body or specimen for a
+    resumed record: their preparation is chaotic), an unfinished body preparation as
+    ``bodies/<preset>/prep.tar.gz`` (:func:`.park.park_preparation`), and for each unfinished spin-up case that has started its path, its
     resume state as ``cases/<id>/parked.tar.gz`` (:mod:`.park`: at most ``keep_restarts`` of the
     path's restart files; removed once the case has finished). Returns :func:`collect` of
     ``dest``.
@@ -224,6 +226,15 @@ def publish(outdir: Path, dest: Path, keep_restarts: int = 4) -> dict:
         target.parent.mkdir(parents=True, exist_ok=True)
         with open(f, "rb") as src, gzip_writer(target) as gz:
             shutil.copyfileobj(src, gz)
+    # the triaxial specimens likewise (the collapse that makes one is chaotic: another machine
+    # prepares another specimen of the same statistics), as specimen_<preset>.in and .data.gz
+    for f in sorted((outdir / "specimens").glob("specimen_*.data")) \
+            if (outdir / "specimens").is_dir() else []:
+        (dest / "specimens").mkdir(parents=True, exist_ok=True)
+        with open(f, "rb") as src, gzip_writer(dest / "specimens" / f"{f.name}.gz") as gz:
+            shutil.copyfileobj(src, gz)
+        if f.with_suffix(".in").is_file():
+            shutil.copy(f.with_suffix(".in"), dest / "specimens" / f.with_suffix(".in").name)
     for sub in ("bodies", "specimens"):
         for f in sorted((outdir / sub).rglob("*.json")) if (outdir / sub).is_dir() else []:
             if set(f.relative_to(outdir / sub).parts) & set(PREP_STAGES):

@@ -389,7 +389,7 @@ def initial_moduli(specimen: str | Path, iso_restart: str | Path, mu_s: float = 
     :data:`INITIAL_STRAINS`, sampled every 2e-7 of axial strain, the tangents over each window
     (:func:`rubble.analysis.triaxial.window_moduli`). Returns ``E`` and ``nu`` over
     :data:`INITIAL_WINDOW`, the ``windows`` and the run's ``seconds``; ~6% of the cost of a
-    paper-preset test at 0.05/s."""
+    paper-preset test at its 0.1/s."""
     from ..analysis.triaxial import window_moduli
 
     dt = float((extra or {}).get("dt", DT_PAPER))
@@ -543,7 +543,7 @@ def dense_steps(rate: float, dt: float = DT_PAPER, ramp: int = RAMP,
                 strain: float = DENSE_STRAIN) -> int:
     """Steps from the start of shear until the axial strain reaches ``strain``: the platen
     ramp (over which the platens cover half the strain of full speed) and the rest at ``rate``.
-    12,000 steps at the paper preset's 0.05/s, 6,600 at 0.1/s."""
+    12,000 steps at 0.05/s, 6,600 at the presets' 0.1/s."""
     per_step = rate * dt
     return int(ramp + math.ceil(max(0.0, strain - 0.5 * ramp * per_step) / per_step))
 

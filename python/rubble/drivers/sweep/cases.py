@@ -74,7 +74,9 @@ class SpinupSweepPreset:
 
 TRIAXIAL_PRESETS = {"test": TriaxialSweepPreset("tiny", 0.1, 0.04),
                     "low": TriaxialSweepPreset("small", 0.1, 0.06),
-                    "paper": TriaxialSweepPreset("paper", 0.05, 0.10)}
+                    # (0.1/s on the paper specimen too: within 0.2 degree in phi and 1.5% in the
+                    # peak of 0.05/s for its strongest set at 50 kPa, docs/accuracy.md)
+                    "paper": TriaxialSweepPreset("paper", 0.1, 0.10)}
 SPINUP_PRESETS = {
     "test": SpinupSweepPreset("tiny", 0.3, 300.0, 2000.0, segment=4_000),
     "low": SpinupSweepPreset("low", 0.1, 120.0, 4000.0, segment=50_000, dump_every=10_000),

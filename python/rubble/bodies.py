@@ -92,7 +92,8 @@ PRESETS: Dict[str, BodyPreset] = {
     # scales as (a / r)^3 with the packing of the same collapse
     # (a collapse of 79,447 particles over 56,121 steps, in pieces of 5,000 steps; at least
     # 4.9 h on one rank with the default field: the cheaper fields of docs/spinup.md section 1
-    # gave the low body a 20-34% larger settled overlap, so they are not the preset's default)
+    # gave the low body a settled overlap at the top of the default bodies' wide spread or
+    # beyond it, unresolved, so they are not the preset's default)
     "high": BodyPreset("high", r_min=6.7, a=530.0, prep_segment=5_000),
     # lower resolution of the same body (~5,000 particles; the study's ~5,400)
     "low": BodyPreset("low", r_min=15.0, a=530.0),

@@ -566,7 +566,8 @@ def settled_overlap(bdir: os.PathLike | str, rho_b: float, kn: Optional[float] =
     by_step = dict(zip(th["Step"].astype(int), th["c_ovmax"]))    # (run ends repeat a step)
     late = [float(o) for st, o in sorted(by_step.items()) if st >= steps // 2 and o > 0.0]
     if not late:
-        raise RuntimeError(f"{work}: no contacts dumped in the second half of the settling hold")
+        raise RuntimeError(f"{work}: no contact overlap recorded in the second half of the "
+                           "settling hold")
     if not keep_files:
         shutil.rmtree(work, ignore_errors=True)
     # the static network's largest overlap: the median over the frames of each frame's largest,
@@ -641,12 +642,9 @@ def load_report(outdir: os.PathLike | str, preset: str) -> Optional[dict]:
     packed = d / "body.data.gz"
     if f.is_file() and not (d / "body.data").is_file() and packed.is_file():
         # a published record (rubble sweep publish) carries its body compressed
-        import gzip
+        from .io import gunzip_file
 
-        tmp = d / ".body.data.tmp"
-        with gzip.open(packed, "rb") as src, open(tmp, "wb") as dst:
-            shutil.copyfileobj(src, dst)
-        tmp.replace(d / "body.data")
+        gunzip_file(packed, d / "body.data")
     if not f.is_file() or not (d / "body.data").is_file():
         return None
     rep = json.loads(f.read_text())

@@ -9,6 +9,7 @@ from __future__ import annotations
 import gzip
 import io as _io
 import os
+import shutil
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Dict, Iterator, List, Optional
@@ -51,6 +52,22 @@ def gzip_writer(path: os.PathLike | str):
     with open(path, "wb") as raw, gzip.GzipFile(fileobj=raw, mode="wb", filename="",
                                                  mtime=0) as gz:
         yield gz
+
+
+def gzip_file(src: os.PathLike | str, dest: os.PathLike | str) -> None:
+    """Compress the file ``src`` into ``dest`` (:func:`gzip_writer`: the same bytes each time)."""
+    with open(src, "rb") as fin, gzip_writer(dest) as gz:
+        shutil.copyfileobj(fin, gz)
+
+
+def gunzip_file(src: os.PathLike | str, dest: os.PathLike | str) -> None:
+    """Decompress ``src`` into ``dest`` through a temporary file beside it, renamed at the end
+    (never half a file under ``dest``'s name)."""
+    dest = os.fspath(dest)
+    tmp = os.path.join(os.path.dirname(dest) or ".", f".{os.path.basename(dest)}.tmp")
+    with gzip.open(src, "rb") as fin, open(tmp, "wb") as fout:
+        shutil.copyfileobj(fin, fout)
+    os.replace(tmp, dest)
 
 
 def _open_text(path: os.PathLike | str):

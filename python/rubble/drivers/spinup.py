@@ -174,13 +174,13 @@ def run_segments(rundir: Path, variables: Mapping[str, object], nprocs: int = 1,
     key = dict(variables=v, nprocs=nprocs, segment=int(segment))
     man_path = rundir / MANIFEST
     man = json.loads(man_path.read_text()) if man_path.is_file() else None
-    if man is not None and {k: man.get(k) for k in key} != key and stale == "restart":
+    if man is not None and {k: man.get(k) for k in key} != key:
+        if stale != "restart":
+            raise ValueError(f"{rundir} holds a run with other variables, ranks or segment "
+                             f"length ({man_path}); remove the directory or use another one")
         shutil.rmtree(rundir)
         rundir.mkdir(parents=True)
         man = None
-    if man is not None and {k: man.get(k) for k in key} != key:
-        raise ValueError(f"{rundir} holds a run with other variables, ranks or segment length "
-                         f"({man_path}); remove the directory or use another one")
     if man is None:
         man = dict(key, pieces=[], finished=False)
     pieces = man["pieces"]

@@ -92,17 +92,13 @@ if set(PRESETS) != set(SPINUP_PRESETS):
 def unpack_specimen(spec: Path) -> bool:
     """True when the specimen ``specimen_<preset>.in`` is ready to run: its ``.data`` is there,
     or is restored from the ``.data.gz`` a published record carries (rubble sweep publish)."""
-    import gzip
-    import shutil
+    from ...io import gunzip_file
 
     spec = Path(spec)
     data = spec.with_suffix(".data")
     packed = Path(f"{data}.gz")
     if spec.is_file() and not data.is_file() and packed.is_file():
-        tmp = data.with_name(f".{data.name}.tmp")
-        with gzip.open(packed, "rb") as src, open(tmp, "wb") as dst:
-            shutil.copyfileobj(src, dst)
-        tmp.replace(data)
+        gunzip_file(packed, data)
     return spec.is_file() and data.is_file()
 
 

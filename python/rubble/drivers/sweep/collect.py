@@ -166,7 +166,7 @@ def publish(outdir: Path, dest: Path, keep_restarts: int = 4) -> dict:
     import io
     import shutil
 
-    from ...io import gzip_writer
+    from ...io import gzip_file, gzip_writer
     from ..triaxial import DENSE_EVERY, read_curve
 
     outdir, dest = Path(outdir), Path(dest)
@@ -224,15 +224,13 @@ def publish(outdir: Path, dest: Path, keep_restarts: int = 4) -> dict:
             continue
         target = dest / "bodies" / f.parent.relative_to(broot) / "body.data.gz"
         target.parent.mkdir(parents=True, exist_ok=True)
-        with open(f, "rb") as src, gzip_writer(target) as gz:
-            shutil.copyfileobj(src, gz)
+        gzip_file(f, target)
     # the triaxial specimens likewise (the collapse that makes one is chaotic: another machine
     # prepares another specimen of the same statistics), as specimen_<preset>.in and .data.gz
     for f in sorted((outdir / "specimens").glob("specimen_*.data")) \
             if (outdir / "specimens").is_dir() else []:
         (dest / "specimens").mkdir(parents=True, exist_ok=True)
-        with open(f, "rb") as src, gzip_writer(dest / "specimens" / f"{f.name}.gz") as gz:
-            shutil.copyfileobj(src, gz)
+        gzip_file(f, dest / "specimens" / f"{f.name}.gz")
         if f.with_suffix(".in").is_file():
             shutil.copy(f.with_suffix(".in"), dest / "specimens" / f.with_suffix(".in").name)
     for sub in ("bodies", "specimens"):

@@ -108,6 +108,22 @@ def _add(tar: tarfile.TarFile, name: str, data: bytes) -> None:
     tar.addfile(info, io.BytesIO(data))
 
 
+def _scrub_log(data: bytes, root: str, token: str) -> bytes:
+    """A LAMMPS log without paths of this machine: ``root`` replaced by ``token``, and the
+    plugin's folder that LAMMPS names when it loads it."""
+    data = data.replace(root.encode(), token.encode())
+    return re.sub(rb"^(Loaded \d+ plugins? from ).*$", rb"\1<plugin folder>", data, flags=re.M)
+
+
+def _extract_checked(src: Path, dest: Path) -> None:
+    """Unpack the tar ``src`` into ``dest``, refusing anything but plain files below it."""
+    with tarfile.open(src, "r:gz") as tar:
+        for m in tar.getmembers():
+            if not m.isfile() or m.name.startswith("/") or ".." in Path(m.name).parts:
+                raise ValueError(f"{src}: unexpected member {m.name}")
+        tar.extractall(dest, **({"filter": "data"} if hasattr(tarfile, "data_filter") else {}))
+
+
 def _add_run(tar: tarfile.TarFile, rundir: Path, prefix: str, root: str, dumps=("atoms.dump",),
              summary_extra: Optional[dict] = None) -> None:
     """A run directory's records, thermo and the last frame of the dumps in ``dumps`` (the
@@ -120,10 +136,7 @@ def _add_run(tar: tarfile.TarFile, rundir: Path, prefix: str, root: str, dumps=(
         if not f.is_file() or (name.endswith(".dump") and name not in dumps):
             continue
         if name.endswith(".lammps"):
-            data = f.read_bytes().replace(root.encode(), ROOT_TOKEN.encode() + b"/")
-            # (and the plugin's folder LAMMPS names when it loads it)
-            data = re.sub(rb"^(Loaded \d+ plugins? from ).*$", rb"\1<plugin folder>", data,
-                          flags=re.M)
+            data = _scrub_log(f.read_bytes(), root, ROOT_TOKEN + "/")
         else:
             data = cut_to_last_frame(f)
         sizes[name] = len(data)
@@ -210,11 +223,7 @@ def unpark(case_dir: Path, src: Optional[Path] = None) -> bool:
     new_root = str(case_dir.resolve().parents[1])
     tmp = case_dir / ".unpark"
     shutil.rmtree(tmp, ignore_errors=True)
-    with tarfile.open(src, "r:gz") as tar:
-        for m in tar.getmembers():
-            if not m.isfile() or m.name.startswith("/") or ".." in Path(m.name).parts:
-                raise ValueError(f"{src}: unexpected member {m.name}")
-        tar.extractall(tmp, **({"filter": "data"} if hasattr(tarfile, "data_filter") else {}))
+    _extract_checked(src, tmp)
     old_root = json.loads((tmp / ROOT_FILE).read_text())["root"]
     for f in list((tmp / "path").rglob("*.json")) + list((tmp / "path").rglob("*.lammps")):
         text = f.read_text()
@@ -231,16 +240,20 @@ PREP_PARKED = "prep.tar.gz"
 PREP_STAGES = ("collapse", "settle")
 
 
+def _body_finished(bdir: Path) -> bool:
+    """The body's preparation has ended: its report holds the measured k_N factor."""
+    rep = Path(bdir) / "report.json"
+    return rep.is_file() and "kn_factor" in json.loads(rep.read_text())
+
+
 def preparation_unfinished(bdir: Path) -> bool:
     """True when ``bdir`` (``bodies/<preset>``) holds a body preparation that has started one
     of its resumable stages (:func:`rubble.bodies.prepare`) and has not finished."""
     from .. import spinup as S
 
     bdir = Path(bdir)
-    if not any((bdir / s / S.MANIFEST).is_file() for s in PREP_STAGES):
-        return False
-    rep = bdir / "report.json"
-    return not (rep.is_file() and "kn_factor" in json.loads(rep.read_text()))
+    started = any((bdir / s / S.MANIFEST).is_file() for s in PREP_STAGES)
+    return started and not _body_finished(bdir)
 
 
 def park_preparation(bdir: Path, dest: Path) -> Optional[dict]:
@@ -280,9 +293,7 @@ def park_preparation(bdir: Path, dest: Path) -> Optional[dict]:
                 if (d / name).is_file():
                     data = (d / name).read_bytes()
                     if name.endswith(".lammps"):
-                        data = data.replace(root.encode(), b"<bodies>")
-                        data = re.sub(rb"^(Loaded \d+ plugins? from ).*$",
-                                      rb"\1<plugin folder>", data, flags=re.M)
+                        data = _scrub_log(data, root, "<bodies>")
                         data = re.sub(rb"(read_restart |Reading restart file ).*?/restart/",
                                       rb"\1<stage>/restart/", data)
                     _add(tar, f"{stage}/{name}", data)
@@ -300,14 +311,8 @@ def unpark_preparation(bdir: Path) -> bool:
     already or the body is finished; returns True when it unpacked."""
     bdir = Path(bdir)
     src = bdir / PREP_PARKED
-    if not src.is_file() or any((bdir / s).exists() for s in PREP_STAGES):
+    if not src.is_file() or any((bdir / s).exists() for s in PREP_STAGES) \
+            or _body_finished(bdir):
         return False
-    rep = bdir / "report.json"
-    if rep.is_file() and "kn_factor" in json.loads(rep.read_text()):
-        return False
-    with tarfile.open(src, "r:gz") as tar:
-        for m in tar.getmembers():
-            if not m.isfile() or m.name.startswith("/") or ".." in Path(m.name).parts:
-                raise ValueError(f"{src}: unexpected member {m.name}")
-        tar.extractall(bdir, **({"filter": "data"} if hasattr(tarfile, "data_filter") else {}))
+    _extract_checked(src, bdir)
     return True

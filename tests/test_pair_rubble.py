@@ -776,6 +776,31 @@ def test_contact_columns_selected_by_name(tmp_path):
     assert full[0].columns == CONTACT_COLS
 
 
+@pytest.mark.parametrize("nprocs", [1, 2])
+def test_contact_count_and_largest_overlap_vector(tmp_path, nprocs):
+    # the compute's global vector (number of contacts listed, largest overlap) equals the row
+    # count and the largest overlap of its own local dump on the same step, for the whole
+    # packing and for a group (a contact listed when either atom is in it), on one rank and
+    # summed / maximised over two
+    lines = ("group half id <= 250\n" + contact_dump_lines(10)
+             + contact_dump_commands(10, "half.dump", ["id1", "id2", "overlap"], compute="ch",
+                                     dump="dh", group="half", fmt="%.17g")
+             + "thermo 10\nthermo_style custom step c_cc[1] c_cc[2] c_ch[1] c_ch[2]\n"
+             "thermo_modify line yaml format float %.17g\n")
+    run_lammps(packing_script(30).replace("thermo 100\n", lines), tmp_path, nprocs=nprocs)
+    th = read_thermo_yaml(tmp_path / "log.lammps")[-1]
+    for dump, c in (("contacts.dump", "cc"), ("half.dump", "ch")):
+        frames = {f.timestep: f for f in read_dump(tmp_path / dump)}
+        assert sorted(frames) == [0, 10, 20, 30]
+        for step, n, ov in zip(th["Step"], th[f"c_{c}[1]"], th[f"c_{c}[2]"]):
+            f = frames[int(step)]
+            assert len(f) > 100 and n == len(f), (dump, step)
+            assert ov == np.max(f["overlap"]) > 0, (dump, step)
+    half = read_dump(tmp_path / "half.dump")[0]
+    assert len(half) < len(read_dump(tmp_path / "contacts.dump")[0])
+    assert np.all(np.minimum(half["id1"], half["id2"]) <= 250)
+
+
 @pytest.mark.parametrize("args,message", [
     ("id1 bogus", "unknown column bogus (the columns are: id1 id2 cx"),
     ("fn id1 fn", "column fn given twice"),

@@ -563,7 +563,7 @@ def settled_overlap(bdir: os.PathLike | str, rho_b: float, kn: Optional[float] =
     run_segments(work, v, nprocs=nprocs, segment=int(rep.get("prep_segment", 0)),
                  log=log or (lambda msg: None), stale="restart")
     th = read_path(work)
-    by_step = dict(zip(th["Step"].astype(int), th["c_ovmax"]))    # (run ends repeat a step)
+    by_step = dict(zip(th["Step"].astype(int), th["c_cc[2]"]))    # (run ends repeat a step)
     late = [float(o) for st, o in sorted(by_step.items()) if st >= steps // 2 and o > 0.0]
     if not late:
         raise RuntimeError(f"{work}: no contact overlap recorded in the second half of the "

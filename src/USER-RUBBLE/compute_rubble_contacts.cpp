@@ -9,6 +9,7 @@
    pair_rubble.h and docs/compute_rubble_contacts.md).
    Per-atom vector: number of contacts of each atom in the group.
    Global scalar: elastic energy erased with the springs of contacts that ended (J, cumulative).
+   Global vector (2): number of contacts listed, largest overlap among them (m; 0 without any).
 ------------------------------------------------------------------------- */
 
 #include "compute_rubble_contacts.h"
@@ -53,6 +54,11 @@ ComputeRubbleContacts::ComputeRubbleContacts(LAMMPS *lmp, int narg, char **arg) 
   size_peratom_cols = 0;
   scalar_flag = 1;
   extscalar = 1;
+  vector_flag = 1;
+  size_vector = 2;
+  extvector = -1;    // per element: the count is extensive, the largest overlap is not
+  extlist = new int[2]{1, 0};
+  vector = summary;
   timeflag = 1;    // pair rubble records contacts on the steps this compute is invoked on
   array_local = nullptr;
   vector_atom = nullptr;
@@ -64,6 +70,7 @@ ComputeRubbleContacts::~ComputeRubbleContacts()
 {
   memory->destroy(array_local);
   memory->destroy(vector_atom);
+  delete[] extlist;
 }
 
 /* ---------------------------------------------------------------------- */
@@ -77,15 +84,22 @@ void ComputeRubbleContacts::init()
 
 /* ---------------------------------------------------------------------- */
 
-void ComputeRubbleContacts::compute_local()
+void ComputeRubbleContacts::require_records()
 {
-  invoked_local = update->ntimestep;
   if (pair->records_step() != update->ntimestep)
     error->all(FLERR,
                "compute {}: pair rubble has no contact records for step {} (it records them "
                "on the steps that dumps and thermo output ask for; use this compute from "
                "dump local or thermo)",
                style, update->ntimestep);
+}
+
+/* ---------------------------------------------------------------------- */
+
+void ComputeRubbleContacts::compute_local()
+{
+  invoked_local = update->ntimestep;
+  require_records();
   const std::vector<double> &rec = pair->contact_records();
   const int nstore = PairRubble::NSTORE, nrec = PairRubble::NRECORD;
   const int ncol = static_cast<int>(columns.size());
@@ -135,6 +149,30 @@ double ComputeRubbleContacts::compute_scalar()
   invoked_scalar = update->ntimestep;
   scalar = pair->erased_energy();
   return scalar;
+}
+
+/* ----------------------------------------------------------------------
+   the number of contacts listed and the largest overlap among them, over all ranks (each
+   contact is recorded on one rank only), for thermo and variables without compute reduce
+------------------------------------------------------------------------- */
+
+void ComputeRubbleContacts::compute_vector()
+{
+  invoked_vector = update->ntimestep;
+  require_records();
+  const std::vector<double> &rec = pair->contact_records();
+  const int nstore = PairRubble::NSTORE, nrec = PairRubble::NRECORD;
+  const int n = static_cast<int>(rec.size() / nstore);
+  double count = 0.0, ovmax = 0.0;
+  for (int k = 0; k < n; ++k) {
+    const int ma = static_cast<int>(rec[k * nstore + nrec]);
+    const int mb = static_cast<int>(rec[k * nstore + nrec + 1]);
+    if (!((ma & groupbit) || (mb & groupbit))) continue;
+    count += 1.0;
+    ovmax = MAX(ovmax, rec[k * nstore + PairRubble::R_OVERLAP]);
+  }
+  MPI_Allreduce(&count, &summary[0], 1, MPI_DOUBLE, MPI_SUM, world);
+  MPI_Allreduce(&ovmax, &summary[1], 1, MPI_DOUBLE, MPI_MAX, world);
 }
 
 /* ---------------------------------------------------------------------- */

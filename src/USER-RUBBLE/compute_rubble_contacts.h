@@ -1,6 +1,7 @@
 /* -*- c++ -*- ----------------------------------------------------------
    USER-RUBBLE: compute rubble/contacts -- per-contact data of pair rubble (local array, for
-   dump local) and the number of contacts of each atom (per-atom vector).
+   dump local), the number of contacts of each atom (per-atom vector), the erased spring energy
+   (global scalar) and the number of contacts and largest overlap (global vector).
 ------------------------------------------------------------------------- */
 
 #ifndef LMP_COMPUTE_RUBBLE_CONTACTS_H
@@ -20,12 +21,15 @@ class ComputeRubbleContacts : public Compute {
   void compute_local() override;
   void compute_peratom() override;
   double compute_scalar() override;
+  void compute_vector() override;
   double memory_usage() override;
 
  private:
   class PairRubble *pair;
   std::vector<int> columns;    // the record column (PairRubble::RecordColumn) of each output column
   int nmax_local, nmax_atom;
+  double summary[2];    // the global vector: contacts listed, largest overlap (m)
+  void require_records();
 };
 
 }    // namespace LAMMPS_NS

@@ -195,8 +195,8 @@ else()
 endif()
 # The batched contact loop a second time for x86-64-v4 (pair_rubble_batch_avx512.cpp), which
 # pair rubble runs where the CPU has AVX-512 (checked at run time, so the plugin still runs on any
-# x86-64-v3 CPU, and under valgrind, which hides AVX-512). Its forces are the same to the bit as
-# those of the x86-64-v3 loop; on the bench packing (bench/pair_rubble.py) it takes ~0.75 of the
+# x86-64-v3 CPU, and under valgrind, which hides AVX-512). Its forces are those of the x86-64-v3
+# loop, to the bit on one rank (docs/pair_rubble.md); on the bench packing (bench/pair_rubble.py) it takes ~0.75 of the
 # pair time on an AVX-512 EPYC. Only with RUBBLE_ARCH=auto on an x86-64-v3 build. The file is
 # linked after pair_rubble_batch.cpp, which emits the same inline functions first (the linker
 # keeps the first copy, compiled for x86-64-v3).

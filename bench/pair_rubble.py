@@ -17,6 +17,9 @@ of contact history per contact. This is a benchmark that prints figures, not a t
 
     python bench/pair_rubble.py            # 20,000 particles
     python bench/pair_rubble.py --quick    # 5,000 particles, fewer steps
+    python bench/pair_rubble.py --baseline other/build/rubbleplugin.so
+        # also rubble (all five parts) with another build of the plugin, interleaved in the
+        # same rounds: a change's effect measured side by side
 """
 
 from __future__ import annotations
@@ -40,12 +43,15 @@ RMIN = 0.001
 KN = 1.0e4
 
 
-def run(deck: str, workdir: Path, nprocs: int = 1, name: str = "in.bench") -> str:
+def run(deck: str, workdir: Path, nprocs: int = 1, name: str = "in.bench",
+        plugin: str | None = None) -> str:
     p = workdir / name
     p.write_text(deck)
     cmd = runtime.lmp_command(nprocs) + ["-in", str(p), "-log", "none", "-nocite"]
-    proc = subprocess.run(cmd, cwd=workdir, env=runtime.lmp_environment(), text=True,
-                          capture_output=True)
+    env = runtime.lmp_environment()
+    if plugin:    # another build of the plugin (--baseline)
+        env["LAMMPS_PLUGIN_PATH"] = str(Path(plugin).resolve().parent)
+    proc = subprocess.run(cmd, cwd=workdir, env=env, text=True, capture_output=True)
     if proc.returncode != 0:
         raise RuntimeError(proc.stdout[-3000:] + proc.stderr[-2000:])
     return proc.stdout
@@ -103,7 +109,7 @@ write_data {data}
 
 
 def pair_block(kind: str) -> str:
-    if kind == "rubble":
+    if kind in ("rubble", "rubble-baseline"):
         return ("pair_style rubble dt_warn 0 overlap_stop 0.3 overlap_warn 0.3\n"
                 f"pair_coeff * * kn {KN} mu_s 0.5 beta 0.5 c 50")
     if kind == "rubble-lean":
@@ -144,7 +150,7 @@ fix 1 all nve/sphere
 """
 
 
-def bench(kind, data, steps, workdir, nprocs=1):
+def bench(kind, data, steps, workdir, nprocs=1, baseline=None):
     deck = scene(kind, data) + f"""
 compute n all contact/atom
 compute nc all reduce sum c_n
@@ -153,7 +159,8 @@ thermo {steps}
 run 200
 run {steps}
 """
-    out = run(deck, workdir, nprocs=nprocs, name=f"in.{kind.replace('/', '_')}")
+    out = run(deck, workdir, nprocs=nprocs, name=f"in.{kind.replace('/', '_')}",
+              plugin=baseline if kind == "rubble-baseline" else None)
     t, tp, st, atoms, cpu = timing(out[out.rfind("Loop time"):])    # the timed (second) run
     m = re.findall(r"^\s+\d+\s+([\d.eE+-]+)\s*$", out, re.M)
     contacts = float(m[-1]) / 2 if m else float("nan")
@@ -197,7 +204,12 @@ def main(argv=None):
     ap.add_argument("--workdir", default=None, help="keep the packing here (default: temp dir)")
     ap.add_argument("--instructions", action="store_true",
                     help="also count instructions per atom-step under callgrind (load-independent)")
+    ap.add_argument("--baseline", default=None, metavar="PLUGIN",
+                    help="also run rubble (all five parts) with this other rubbleplugin.so, on 1 "
+                         "and 2 ranks in every round, and print this build's ratio to it")
     a = ap.parse_args(argv)
+    if a.baseline and not Path(a.baseline).is_file():
+        ap.error(f"--baseline {a.baseline}: no such file")
     n = a.n or (5000 if a.quick else 20000)
     steps = a.steps or (1000 if a.quick else 2000)
     work = Path(a.workdir or tempfile.mkdtemp(prefix="rubble-bench-"))
@@ -209,10 +221,13 @@ def main(argv=None):
     # a load that comes and goes on a shared machine then shows as spread, not as a bias
     plan = [(k, 1) for k in ("rubble", "rubble-lean", "granular", "gran/hooke/history")] + \
         [("rubble", 2), ("gran/hooke/history", 2)]
+    if a.baseline:
+        plan[1:1] = [("rubble-baseline", 1)]
+        plan.insert(plan.index(("rubble", 2)) + 1, ("rubble-baseline", 2))
     runs = {key: [] for key in plan}
     for _ in range(a.repeat):
         for k, p in plan:
-            runs[(k, p)].append(bench(k, data, steps, work, nprocs=p))
+            runs[(k, p)].append(bench(k, data, steps, work, nprocs=p, baseline=a.baseline))
 
     def median_row(key):
         rs = runs[key]
@@ -242,13 +257,21 @@ def main(argv=None):
         each = " ".join(f"{x / y:.2f}" for x, y in zip(r["pair_all"], ghh["pair_all"]))
         label = {"rubble": "rubble (all five parts)", "rubble-lean": "rubble beta=0 c=0",
                  "granular": "granular hooke/linear_history/sds/sds",
-                 "gran/hooke/history": "gran/hooke/history"}[r["kind"]]
+                 "gran/hooke/history": "gran/hooke/history",
+                 "rubble-baseline": "rubble (all five), --baseline"}[r["kind"]]
         print(f"{label:<34}{r['nprocs']:>6}{ns_pair:>19.1f}{ns_step:>19.1f}{ratio:>17.2f}"
               f"{ns_cpu:>11.1f}{ns_cpu / ghh_cpu:>9.2f}{each:>24}")
     r1 = ref["rubble"]
     r2 = [r for r in rows if r["nprocs"] == 2 and r["kind"] == "rubble"][0]
     print(f"\nrubble speed-up 2 ranks over 1 (loop time): {r1['loop'] / r2['loop']:.2f}x")
     print(f"rubble lean kernel / full kernel (pair time): {ref['rubble-lean']['pair'] / r1['pair']:.2f}")
+    if a.baseline:
+        for p in (1, 2):
+            new, base = runs[("rubble", p)], runs[("rubble-baseline", p)]
+            each = " ".join(f"{x['pair'] / y['pair']:.3f}" for x, y in zip(new, base))
+            med = np.median([x["pair"] for x in new]) / np.median([y["pair"] for y in base])
+            print(f"rubble, this build / --baseline build, {p} rank(s) (pair time): "
+                  f"{med:.3f} (each round {each})")
     # each contact is stored by both of its atoms: partner id (tagint, 4 bytes with
     # LAMMPS_SMALLBIG) plus 10 doubles (sliding 3, rolling 3, twisting 1, normal 3)
     print("history per contact: 2 copies x (4 + 10 x 8) bytes = 168 bytes "

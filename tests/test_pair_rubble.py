@@ -813,6 +813,34 @@ def test_contact_column_errors(tmp_path, args, message):
     assert message in lammps_error(proc)
 
 
+@pytest.mark.parametrize("kernel", ["batch", "scalar"])
+def test_a_sphere_touching_its_own_image_stops(tmp_path, kernel):
+    # a periodic box shorter than the sphere's diameter: the sphere overlaps its own image, a
+    # contact the model cannot hold (both ends are the same atom). Both loops stop with a
+    # message naming the atom (the batched one reads it from the entry's orientation flags,
+    # set at re-neighbouring)
+    proc = run_lammps(f"""
+units si
+atom_style sphere
+atom_modify map array
+boundary p p p
+newton off
+comm_modify vel yes
+region box block 0 0.018 0 0.05 0 0.05
+create_box 1 box
+create_atoms 1 single 0.009 0.025 0.025
+set group all diameter 0.02 density 3000
+pair_style rubble kernel {kernel}
+pair_coeff * * kn 1e5 mu_s 0.5 beta 0.5 c 0
+neighbor 0.002 bin
+timestep 1e-6
+fix 1 all nve/sphere
+run 10
+""", tmp_path, check=False)
+    assert proc.returncode != 0
+    assert "atom 1 touches its own periodic image" in lammps_error(proc)
+
+
 @pytest.mark.parametrize("flags", ["on", "on off"])
 def test_newton_on_is_refused(tmp_path, flags):
     # `newton on off` sets newton on for pairs (the first flag): refused, and the message

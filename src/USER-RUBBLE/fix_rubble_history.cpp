@@ -24,7 +24,7 @@ FixRubbleHistory::FixRubbleHistory(LAMMPS *lmp, int narg, char **arg) :
     Fix(lmp, narg, arg), npartner(nullptr), partner(nullptr), hist(nullptr), lastf(nullptr),
     maxpartner(INITIAL_PARTNERS), nhist(RubbleContact::NHIST), saved_step(-1),
     nhist_file(RubbleContact::NHIST), nmax(0), list(nullptr), lhist(nullptr), ltouch(nullptr),
-    loffset(nullptr), list_built(-1), lhist_max(0), loffset_max(0)
+    lorient(nullptr), loffset(nullptr), list_built(-1), lhist_max(0), loffset_max(0)
 {
   if (narg != 3) error->all(FLERR, "Illegal fix {} command: takes no arguments", style);
   restart_global = 1;
@@ -51,6 +51,7 @@ FixRubbleHistory::~FixRubbleHistory()
   memory->destroy(lastf);
   memory->destroy(lhist);
   memory->destroy(ltouch);
+  memory->destroy(lorient);
   memory->destroy(loffset);
 }
 
@@ -118,8 +119,10 @@ void FixRubbleHistory::working_from_store()
     lhist_max = total + total / 4 + 16;
     memory->destroy(lhist);
     memory->destroy(ltouch);
+    memory->destroy(lorient);
     memory->create(lhist, (bigint) lhist_max * nhist, "rubble/history:lhist");
     memory->create(ltouch, lhist_max, "rubble/history:ltouch");
+    memory->create(lorient, lhist_max, "rubble/history:lorient");
   }
   for (int ii = 0; ii < inum; ++ii) {
     const int i = ilist[ii];
@@ -127,9 +130,12 @@ void FixRubbleHistory::working_from_store()
     const int jnum = numneigh[i];
     const int e0 = loffset[ii];
     const bool any = npartner[i] > 0;
+    const tagint itag = tag[i];
     for (int jj = 0; jj < jnum; ++jj) {
       const int e = e0 + jj;
-      const double *h = any ? find(i, tag[jlist[jj] & NEIGHMASK]) : nullptr;
+      const tagint jtag = tag[jlist[jj] & NEIGHMASK];
+      lorient[e] = (itag < jtag ? ORIENT_FIRST : 0) | (itag == jtag ? ORIENT_SELF : 0);
+      const double *h = any ? find(i, jtag) : nullptr;
       if (h) {
         ltouch[e] = 1;
         for (int s = 0; s < nhist; ++s) lhist[(bigint) e * nhist + s] = h[s];
@@ -447,6 +453,6 @@ double FixRubbleHistory::memory_usage()
   double bytes = (double) nmax * sizeof(int);
   bytes += (double) nmax * maxpartner * (sizeof(tagint) + nhist * sizeof(double));
   bytes += (double) nmax * NSAVE * sizeof(double);
-  bytes += (double) lhist_max * (nhist * sizeof(double) + 1) + (double) loffset_max * sizeof(int);
+  bytes += (double) lhist_max * (nhist * sizeof(double) + 2) + (double) loffset_max * sizeof(int);
   return bytes;
 }

@@ -76,6 +76,11 @@ class FixRubbleHistory : public Fix {
   // The same as flat arrays, for the force loops: entry e = working_offset()[ii] + jj.
   double *working_history() const { return lhist; }
   unsigned char *working_touch() const { return ltouch; }
+  // [entry]: ORIENT_FIRST if atom i of the entry has the smaller id, ORIENT_SELF if atom j is an
+  // image of atom i (ids do not change between rebuilds: set once per rebuild, so that the force
+  // loops need not read both ids of each contact)
+  static constexpr unsigned char ORIENT_FIRST = 1, ORIENT_SELF = 2;
+  const unsigned char *working_orient() const { return lorient; }
   const int *working_offset() const { return loffset; }
 
   // ---- the per-atom store
@@ -107,11 +112,12 @@ class FixRubbleHistory : public Fix {
   static constexpr int NSAVE = 9;
   int nmax;
 
-  class NeighList *list;    // the list the working copy is aligned with
-  double *lhist;            // [entry * NHIST + slot]
-  unsigned char *ltouch;    // [entry]: 1 if the pair touched at the last force call
-  int *loffset;             // [ii]: first entry of the ii-th atom of the list
-  bigint list_built;        // neighbor->lastcall the working copy belongs to, -1 if none
+  class NeighList *list;     // the list the working copy is aligned with
+  double *lhist;             // [entry * NHIST + slot]
+  unsigned char *ltouch;     // [entry]: 1 if the pair touched at the last force call
+  unsigned char *lorient;    // [entry]: ORIENT_FIRST | ORIENT_SELF bits
+  int *loffset;              // [ii]: first entry of the ii-th atom of the list
+  bigint list_built;         // neighbor->lastcall the working copy belongs to, -1 if none
   int lhist_max, loffset_max;
   void working_from_store();
   void grow_partners(int newmax);

@@ -27,6 +27,10 @@
 #include <cmath>
 #include <cstring>
 
+#if defined(__AVX2__)
+#include <immintrin.h>
+#endif
+
 #ifndef RUBBLE_BATCH_ISA
 #define RUBBLE_BATCH_ISA 0
 #endif
@@ -60,6 +64,176 @@ inline void prefetch(const void *p, bool for_write = false)
   (void) p;
   (void) for_write;
 #endif
+}
+
+// ---- the springs between their rows in the history store (NHIST doubles per neighbour-list
+// entry) and the batch's columns (one column per double). Each is a transpose of a block of
+// contacts: with AVX-512 eight rows at a time (an 8 x 8 block and a 2 x 8 one), with AVX2 four
+// (two 4 x 4 and a 2 x 4); any other build, and the contacts of a batch past the last whole
+// block, copy one double at a time. Only the order of the copies differs: the values are the
+// same bits either way.
+#if defined(__AVX512F__) && defined(__AVX512DQ__)
+constexpr int HIST_BLOCK = 8;
+#elif defined(__AVX2__)
+constexpr int HIST_BLOCK = 4;
+#else
+constexpr int HIST_BLOCK = 1;
+#endif
+
+#if defined(__AVX512F__) && defined(__AVX512DQ__)
+// (GCC 12 warns of an uninitialised pass-through operand inside its own AVX-512 intrinsics
+// headers when these are inlined, a false positive: GCC bug 105593)
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
+// v[0..7] <- their transpose (an 8 x 8 block of doubles; the transpose is its own inverse)
+inline void transpose8(__m512d v[8])
+{
+  const __m512i lo = _mm512_set_epi64(13, 12, 5, 4, 9, 8, 1, 0);
+  const __m512i hi = _mm512_set_epi64(15, 14, 7, 6, 11, 10, 3, 2);
+  __m512d t[8], u[8];
+  for (int q = 0; q < 4; ++q) {
+    t[2 * q] = _mm512_unpacklo_pd(v[2 * q], v[2 * q + 1]);
+    t[2 * q + 1] = _mm512_unpackhi_pd(v[2 * q], v[2 * q + 1]);
+  }
+  for (int h = 0; h < 2; ++h) {    // rows 0-3, then 4-7
+    u[4 * h] = _mm512_permutex2var_pd(t[4 * h], lo, t[4 * h + 2]);
+    u[4 * h + 1] = _mm512_permutex2var_pd(t[4 * h + 1], lo, t[4 * h + 3]);
+    u[4 * h + 2] = _mm512_permutex2var_pd(t[4 * h], hi, t[4 * h + 2]);
+    u[4 * h + 3] = _mm512_permutex2var_pd(t[4 * h + 1], hi, t[4 * h + 3]);
+  }
+  for (int c = 0; c < 4; ++c) {
+    v[c] = _mm512_shuffle_f64x2(u[c], u[c + 4], 0x44);
+    v[c + 4] = _mm512_shuffle_f64x2(u[c], u[c + 4], 0xee);
+  }
+}
+
+inline void rows_to_columns(const double *const row[8], double *col0, int stride)
+{
+  __m512d v[8];
+  for (int k = 0; k < 8; ++k) v[k] = _mm512_loadu_pd(row[k]);
+  transpose8(v);
+  for (int c = 0; c < 8; ++c) _mm512_storeu_pd(col0 + c * stride, v[c]);
+  // doubles 8 and 9 of each row
+  __m512d a = _mm512_castpd256_pd512(_mm256_insertf128_pd(
+      _mm256_castpd128_pd256(_mm_loadu_pd(row[0] + 8)), _mm_loadu_pd(row[1] + 8), 1));
+  a = _mm512_insertf64x4(a,
+                         _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_loadu_pd(row[2] + 8)),
+                                              _mm_loadu_pd(row[3] + 8), 1),
+                         1);
+  __m512d b = _mm512_castpd256_pd512(_mm256_insertf128_pd(
+      _mm256_castpd128_pd256(_mm_loadu_pd(row[4] + 8)), _mm_loadu_pd(row[5] + 8), 1));
+  b = _mm512_insertf64x4(b,
+                         _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_loadu_pd(row[6] + 8)),
+                                              _mm_loadu_pd(row[7] + 8), 1),
+                         1);
+  const __m512i even = _mm512_set_epi64(14, 12, 10, 8, 6, 4, 2, 0);
+  const __m512i odd = _mm512_set_epi64(15, 13, 11, 9, 7, 5, 3, 1);
+  _mm512_storeu_pd(col0 + 8 * stride, _mm512_permutex2var_pd(a, even, b));
+  _mm512_storeu_pd(col0 + 9 * stride, _mm512_permutex2var_pd(a, odd, b));
+}
+
+inline void columns_to_rows(const double *col0, int stride, double *const row[8])
+{
+  __m512d v[8];
+  for (int c = 0; c < 8; ++c) v[c] = _mm512_loadu_pd(col0 + c * stride);
+  transpose8(v);
+  for (int k = 0; k < 8; ++k) _mm512_storeu_pd(row[k], v[k]);
+  const __m512d c8 = _mm512_loadu_pd(col0 + 8 * stride);
+  const __m512d c9 = _mm512_loadu_pd(col0 + 9 * stride);
+  const __m512d a = _mm512_permutex2var_pd(c8, _mm512_set_epi64(11, 3, 10, 2, 9, 1, 8, 0), c9);
+  const __m512d b = _mm512_permutex2var_pd(c8, _mm512_set_epi64(15, 7, 14, 6, 13, 5, 12, 4), c9);
+  _mm_storeu_pd(row[0] + 8, _mm512_extractf64x2_pd(a, 0));
+  _mm_storeu_pd(row[1] + 8, _mm512_extractf64x2_pd(a, 1));
+  _mm_storeu_pd(row[2] + 8, _mm512_extractf64x2_pd(a, 2));
+  _mm_storeu_pd(row[3] + 8, _mm512_extractf64x2_pd(a, 3));
+  _mm_storeu_pd(row[4] + 8, _mm512_extractf64x2_pd(b, 0));
+  _mm_storeu_pd(row[5] + 8, _mm512_extractf64x2_pd(b, 1));
+  _mm_storeu_pd(row[6] + 8, _mm512_extractf64x2_pd(b, 2));
+  _mm_storeu_pd(row[7] + 8, _mm512_extractf64x2_pd(b, 3));
+}
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic pop
+#endif
+#elif defined(__AVX2__)
+// v[0..3] <- their transpose (a 4 x 4 block of doubles; its own inverse)
+inline void transpose4(__m256d v[4])
+{
+  const __m256d t0 = _mm256_unpacklo_pd(v[0], v[1]), t1 = _mm256_unpackhi_pd(v[0], v[1]);
+  const __m256d t2 = _mm256_unpacklo_pd(v[2], v[3]), t3 = _mm256_unpackhi_pd(v[2], v[3]);
+  v[0] = _mm256_permute2f128_pd(t0, t2, 0x20);
+  v[1] = _mm256_permute2f128_pd(t1, t3, 0x20);
+  v[2] = _mm256_permute2f128_pd(t0, t2, 0x31);
+  v[3] = _mm256_permute2f128_pd(t1, t3, 0x31);
+}
+
+inline void rows_to_columns(const double *const row[4], double *col0, int stride)
+{
+  for (int o = 0; o < 8; o += 4) {
+    __m256d v[4];
+    for (int k = 0; k < 4; ++k) v[k] = _mm256_loadu_pd(row[k] + o);
+    transpose4(v);
+    for (int c = 0; c < 4; ++c) _mm256_storeu_pd(col0 + (o + c) * stride, v[c]);
+  }
+  const __m256d a = _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_loadu_pd(row[0] + 8)),
+                                         _mm_loadu_pd(row[2] + 8), 1);
+  const __m256d b = _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_loadu_pd(row[1] + 8)),
+                                         _mm_loadu_pd(row[3] + 8), 1);
+  _mm256_storeu_pd(col0 + 8 * stride, _mm256_unpacklo_pd(a, b));
+  _mm256_storeu_pd(col0 + 9 * stride, _mm256_unpackhi_pd(a, b));
+}
+
+inline void columns_to_rows(const double *col0, int stride, double *const row[4])
+{
+  for (int o = 0; o < 8; o += 4) {
+    __m256d v[4];
+    for (int c = 0; c < 4; ++c) v[c] = _mm256_loadu_pd(col0 + (o + c) * stride);
+    transpose4(v);
+    for (int k = 0; k < 4; ++k) _mm256_storeu_pd(row[k] + o, v[k]);
+  }
+  const __m256d c8 = _mm256_loadu_pd(col0 + 8 * stride);
+  const __m256d c9 = _mm256_loadu_pd(col0 + 9 * stride);
+  const __m256d a = _mm256_unpacklo_pd(c8, c9), b = _mm256_unpackhi_pd(c8, c9);
+  _mm_storeu_pd(row[0] + 8, _mm256_castpd256_pd128(a));
+  _mm_storeu_pd(row[2] + 8, _mm256_extractf128_pd(a, 1));
+  _mm_storeu_pd(row[1] + 8, _mm256_castpd256_pd128(b));
+  _mm_storeu_pd(row[3] + 8, _mm256_extractf128_pd(b, 1));
+}
+#endif
+
+// columns col0[s * stride + k] <- hist[e[k] * NHIST + s], for k < n (and back)
+inline void gather_springs(const double *hist, const int *e, int n, double *col0, int stride)
+{
+  int k = 0;
+#if defined(__AVX2__)
+  static_assert(NHIST == 10, "the block copies are written for 10 doubles of springs");
+  for (; k + HIST_BLOCK <= n; k += HIST_BLOCK) {
+    const double *row[HIST_BLOCK];
+    for (int q = 0; q < HIST_BLOCK; ++q) row[q] = hist + (bigint) e[k + q] * NHIST;
+    rows_to_columns(row, col0 + k, stride);
+  }
+#endif
+  for (; k < n; ++k) {
+    const double *h = hist + (bigint) e[k] * NHIST;
+    for (int s = 0; s < NHIST; ++s) col0[s * stride + k] = h[s];
+  }
+}
+
+inline void scatter_springs(const double *col0, int stride, const int *e, int n, double *hist)
+{
+  int k = 0;
+#if defined(__AVX2__)
+  for (; k + HIST_BLOCK <= n; k += HIST_BLOCK) {
+    double *row[HIST_BLOCK];
+    for (int q = 0; q < HIST_BLOCK; ++q) row[q] = hist + (bigint) e[k + q] * NHIST;
+    columns_to_rows(col0 + k, stride, row);
+  }
+#endif
+  for (; k < n; ++k) {
+    double *h = hist + (bigint) e[k] * NHIST;
+    for (int s = 0; s < NHIST; ++s) h[s] = col0[s * stride + k];
+  }
 }
 
 // clang-format off
@@ -316,6 +490,9 @@ void PairRubble::batch_loop(bool advance, bool apply, RunChecks &rc)
   double *const hist = fix_history->working_history();
   unsigned char *const touch = fix_history->working_touch();
   const int *const offset = fix_history->working_offset();
+  const unsigned char *const orient = fix_history->working_orient();
+  constexpr unsigned char FIRST = FixRubbleHistory::ORIENT_FIRST;
+  constexpr unsigned char SELF = FixRubbleHistory::ORIENT_SELF;
   const Coeffs *const ctab = coeffs;
   const bool gather_coeffs = !coeffs_uniform;
   double erased = 0.0;
@@ -347,7 +524,7 @@ void PairRubble::batch_loop(bool advance, bool apply, RunChecks &rc)
         const bool touching = rsq < radsum * radsum;
         if (touching != (touch[e] != 0))
           touch_changed(touching, touch[e], hist + (bigint) e * NHIST,
-                        counted_here(j, nlocal, tag[i], tag[j]), params[type[i]][type[j]], ri, rj,
+                        j < nlocal || (orient[e] & FIRST), params[type[i]][type[j]], ri, rj,
                         erased);
         const int k = nb;
         col[C_DX][k] = delx;
@@ -384,8 +561,8 @@ void PairRubble::batch_loop(bool advance, bool apply, RunChecks &rc)
       }
       const int i = bi[k];
       const int j = bj[k];
-      const tagint itag = tag[i], jtag = tag[j];
-      if (itag == jtag) touches_own_image(itag);
+      const unsigned char o = orient[be[k]];
+      if (o & SELF) touches_own_image(tag[i]);
       col[C_MI][k] = rmass[i];
       col[C_MJ][k] = rmass[j];
       col[C_DVX][k] = vf[3 * j] - vf[3 * i];
@@ -397,14 +574,14 @@ void PairRubble::batch_loop(bool advance, bool apply, RunChecks &rc)
       col[C_WJX][k] = wf[3 * j];
       col[C_WJY][k] = wf[3 * j + 1];
       col[C_WJZ][k] = wf[3 * j + 2];
-      col[C_SIGN][k] = itag < jtag ? 1.0 : -1.0;
-      const double *h = hist + (bigint) be[k] * NHIST;
-      for (int s = 0; s < NHIST; ++s) col[C_HIST + s][k] = h[s];
+      col[C_SIGN][k] = (o & FIRST) ? 1.0 : -1.0;
       if (gather_coeffs) {
         const double *c = &ctab[type[i] * ntp + type[j]].kn;
         for (int s = 0; s < C_NGATHER - C_KN; ++s) col[C_KN + s][k] = c[s];
       }
     }
+
+    gather_springs(hist, be, nb, col[C_HIST], BATCH);
 
     // ---- evaluate; a partly filled batch is padded with copies of its last contact, so that
     // every contact runs through the same vector code (no scalar remainder loop)
@@ -476,15 +653,11 @@ void PairRubble::batch_loop(bool advance, bool apply, RunChecks &rc)
           tf[3 * j + 2] += col[C_TJZ][k];
         }
       }
-      if (advance) {
-        double *h = hist + (bigint) be[k] * NHIST;
-        for (int s = 0; s < NHIST; ++s) h[s] = col[C_HIST + s][k];
-      }
 
       // (with EVFLAG and RECORD 0 the tally, the record and what feeds them compile away)
       const ContactDone done = {i,
                                 j,
-                                counted_here(j, nlocal, tag[i], tag[j]),
+                                j < nlocal || col[C_SIGN][k] > 0.0,
                                 col[C_DELTA][k],
                                 MIN(col[C_RI][k], col[C_RJ][k]),
                                 col[C_KN][k],
@@ -519,6 +692,7 @@ void PairRubble::batch_loop(bool advance, bool apply, RunChecks &rc)
         ff[3 * iacc + d] = fi[d];
         tf[3 * iacc + d] = ti[d];
       }
+    if (advance) scatter_springs(col[C_HIST], BATCH, be, nb, hist);
   }
   erased_local += erased;
   rc.note_sum(check);

@@ -882,6 +882,58 @@ def test_publish_parks_an_unfinished_body_preparation(tmp_path):
 
 
 @pytest.mark.unit
+def test_a_carved_body_before_its_first_settling_piece_parks_and_resumes(tmp_path):
+    # between the end of the collapse (its folder removed) and the first finished piece of the
+    # settling hold (no manifest yet) the carved body is all the state there is: it parks
+    # (body, report, params; no stage folder), and prepare() with the same preset, seed, piece
+    # length and collapse field goes on with the hold instead of collapsing a new cloud
+    import dataclasses
+
+    from rubble import bodies
+    from rubble.drivers.sweep.park import (park_preparation, preparation_unfinished,
+                                           unpark_preparation)
+
+    p = dataclasses.replace(bodies.PRESETS["tiny"], collapse_gravity=("fmm", 0.8, 1e-3))
+    b = tmp_path / "bodies" / "tiny"
+    b.mkdir(parents=True)
+    rep = dict(preset="tiny", seed=1, prep_segment=p.prep_segment, n=3,
+               collapse_gravity=list(p.collapse_gravity))
+    (b / "report.json").write_text(json.dumps(rep))
+    (b / "body.data").write_text("a carved body\n")
+    (b / "params.in").write_text("variable eta_B index 0.6\n")
+    assert preparation_unfinished(b)
+    info = park_preparation(b, tmp_path / "park" / "prep.tar.gz")
+    assert info["packed"] == ["report.json", "params.in", "body.data"]
+    dest = tmp_path / "elsewhere" / "tiny"
+    dest.mkdir(parents=True)
+    shutil.copy(tmp_path / "park" / "prep.tar.gz", dest)
+    assert unpark_preparation(dest)
+    assert (dest / "body.data").read_text() == "a carved body\n"
+
+    calls = []
+
+    def fake_measure(out, **kw):
+        calls.append(Path(out))
+        return {"kn_factor": 2.0}
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(bodies, "measure_stiffness", fake_measure)
+    mp.setattr(bodies, "collapse_plan", lambda *a, **k: pytest.fail("collapsed a new cloud"))
+    try:
+        assert bodies.prepare(p, tmp_path / "elsewhere", seed=1) == {"kn_factor": 2.0}
+        assert calls == [dest]
+        # another collapse field is another preparation: not resumed from this body
+        q = dataclasses.replace(p, collapse_gravity=bodies.BodyPreset.collapse_gravity)
+        with pytest.raises(pytest.fail.Exception, match="collapsed a new cloud"):
+            bodies.prepare(q, tmp_path / "elsewhere", seed=1)
+    finally:
+        mp.undo()
+    rep["kn_factor"] = 2.0
+    (b / "report.json").write_text(json.dumps(rep))
+    assert not preparation_unfinished(b)
+
+
+@pytest.mark.unit
 def test_park_replays_the_bisection_and_keeps_the_restarts_the_holds_need():
     """replay_bracket, given the verdicts of the first k holds of CriticalPeriod, returns the
     bracket the bisection had after them; _keep_restarts keeps the restart at or next above the

@@ -422,11 +422,14 @@ def prepare(preset: str | BodyPreset = "demo", outdir: os.PathLike | str = "bodi
     p = PRESETS[preset] if isinstance(preset, str) else preset
     out = Path(outdir) / p.name
     out.mkdir(parents=True, exist_ok=True)
-    # killed during the settling hold: the body is carved, the hold goes on from its last piece
-    if measure and (out / "settle" / "segments.json").is_file() and (out / "body.data").is_file():
+    # killed after the carving (in the settling hold, or before its first piece ended): the
+    # body is kept, the hold goes on from its last piece (or starts)
+    if measure and (out / "body.data").is_file() and (out / "report.json").is_file():
         rep = json.loads((out / "report.json").read_text())
-        if (rep.get("preset"), rep.get("seed"), rep.get("prep_segment", 0)) == (
-                p.name, seed, p.prep_segment):
+        field = rep.get("collapse_gravity", list(BodyPreset.collapse_gravity))
+        if "kn_factor" not in rep and (rep.get("preset"), rep.get("seed"),
+                                       rep.get("prep_segment", 0), tuple(field)) == (
+                p.name, seed, p.prep_segment, tuple(p.collapse_gravity)):
             return measure_stiffness(out, nprocs=nprocs, log=log, keep_files=keep_files)
     # stage 1: the cloud and the collapse's contact model and steps
     plan = collapse_plan(p, seed, packing)

@@ -248,12 +248,14 @@ def _body_finished(bdir: Path) -> bool:
 
 def preparation_unfinished(bdir: Path) -> bool:
     """True when ``bdir`` (``bodies/<preset>``) holds a body preparation that has started one
-    of its resumable stages (:func:`rubble.bodies.prepare`) and has not finished."""
+    of its resumable stages (:func:`rubble.bodies.prepare`), or has carved its body and not
+    yet finished a piece of the settling hold, and has not finished."""
     from .. import spinup as S
 
     bdir = Path(bdir)
     started = any((bdir / s / S.MANIFEST).is_file() for s in PREP_STAGES)
-    return started and not _body_finished(bdir)
+    carved = (bdir / "body.data").is_file() and (bdir / "report.json").is_file()
+    return (started or carved) and not _body_finished(bdir)
 
 
 def park_preparation(bdir: Path, dest: Path) -> Optional[dict]:

@@ -84,6 +84,17 @@ void ComputeRubbleContacts::init()
 
 /* ---------------------------------------------------------------------- */
 
+// a contact is listed when either atom is in the group (the record's last two values are the
+// atoms' group masks)
+bool ComputeRubbleContacts::listed(const double *record) const
+{
+  const int ma = static_cast<int>(record[PairRubble::NRECORD]);
+  const int mb = static_cast<int>(record[PairRubble::NRECORD + 1]);
+  return (ma & groupbit) || (mb & groupbit);
+}
+
+/* ---------------------------------------------------------------------- */
+
 void ComputeRubbleContacts::require_records()
 {
   if (pair->records_step() != update->ntimestep)
@@ -101,15 +112,12 @@ void ComputeRubbleContacts::compute_local()
   invoked_local = update->ntimestep;
   require_records();
   const std::vector<double> &rec = pair->contact_records();
-  const int nstore = PairRubble::NSTORE, nrec = PairRubble::NRECORD;
+  const int nstore = PairRubble::NSTORE;
   const int ncol = static_cast<int>(columns.size());
   const int n = static_cast<int>(rec.size() / nstore);
   int count = 0;
-  for (int k = 0; k < n; ++k) {
-    const int ma = static_cast<int>(rec[k * nstore + nrec]);
-    const int mb = static_cast<int>(rec[k * nstore + nrec + 1]);
-    if ((ma & groupbit) || (mb & groupbit)) ++count;
-  }
+  for (int k = 0; k < n; ++k)
+    if (listed(&rec[k * nstore])) ++count;
   if (count > nmax_local) {
     nmax_local = MAX(count, 2 * nmax_local);
     memory->destroy(array_local);
@@ -117,9 +125,7 @@ void ComputeRubbleContacts::compute_local()
   }
   int row = 0;
   for (int k = 0; k < n; ++k) {
-    const int ma = static_cast<int>(rec[k * nstore + nrec]);
-    const int mb = static_cast<int>(rec[k * nstore + nrec + 1]);
-    if (!((ma & groupbit) || (mb & groupbit))) continue;
+    if (!listed(&rec[k * nstore])) continue;
     for (int c = 0; c < ncol; ++c) array_local[row][c] = rec[k * nstore + columns[c]];
     ++row;
   }
@@ -161,13 +167,11 @@ void ComputeRubbleContacts::compute_vector()
   invoked_vector = update->ntimestep;
   require_records();
   const std::vector<double> &rec = pair->contact_records();
-  const int nstore = PairRubble::NSTORE, nrec = PairRubble::NRECORD;
+  const int nstore = PairRubble::NSTORE;
   const int n = static_cast<int>(rec.size() / nstore);
   double count = 0.0, ovmax = 0.0;
   for (int k = 0; k < n; ++k) {
-    const int ma = static_cast<int>(rec[k * nstore + nrec]);
-    const int mb = static_cast<int>(rec[k * nstore + nrec + 1]);
-    if (!((ma & groupbit) || (mb & groupbit))) continue;
+    if (!listed(&rec[k * nstore])) continue;
     count += 1.0;
     ovmax = MAX(ovmax, rec[k * nstore + PairRubble::R_OVERLAP]);
   }

@@ -30,6 +30,7 @@ class ComputeRubbleContacts : public Compute {
   int nmax_local, nmax_atom;
   double summary[2];    // the global vector: contacts listed, largest overlap (m)
   void require_records();
+  bool listed(const double *record) const;
 };
 
 }    // namespace LAMMPS_NS

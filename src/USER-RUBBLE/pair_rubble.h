@@ -159,9 +159,10 @@ class PairRubble : public Pair {
   // A contact between two processors is evaluated on both; its erased energy and its output
   // record are counted once, on the processor of its smaller id (both atoms are local, or i
   // has the smaller id).
+  static bool counted_here(int j, int nlocal, bool i_first) { return j < nlocal || i_first; }
   static bool counted_here(int j, int nlocal, tagint itag, tagint jtag)
   {
-    return j < nlocal || itag < jtag;
+    return counted_here(j, nlocal, itag < jtag);
   }
   // A neighbour pair began or ceased to touch (the caller tests `touching != touched`): a new
   // contact starts from zero springs; an ended one has its history erased (the model forgets

@@ -109,6 +109,24 @@ inline void transpose8(__m512d v[8])
   }
 }
 
+// doubles 8 and 9 of four rows, side by side: (r0[8], r0[9], r1[8], r1[9], ..., r3[9]), and back
+inline __m512d load_tails4(const double *const row[4])
+{
+  const __m256d lo = _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_loadu_pd(row[0] + 8)),
+                                          _mm_loadu_pd(row[1] + 8), 1);
+  const __m256d hi = _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_loadu_pd(row[2] + 8)),
+                                          _mm_loadu_pd(row[3] + 8), 1);
+  return _mm512_insertf64x4(_mm512_castpd256_pd512(lo), hi, 1);
+}
+
+inline void store_tails4(__m512d v, double *const row[4])
+{
+  _mm_storeu_pd(row[0] + 8, _mm512_extractf64x2_pd(v, 0));
+  _mm_storeu_pd(row[1] + 8, _mm512_extractf64x2_pd(v, 1));
+  _mm_storeu_pd(row[2] + 8, _mm512_extractf64x2_pd(v, 2));
+  _mm_storeu_pd(row[3] + 8, _mm512_extractf64x2_pd(v, 3));
+}
+
 inline void rows_to_columns(const double *const row[8], double *col0, int stride)
 {
   __m512d v[8];
@@ -116,18 +134,7 @@ inline void rows_to_columns(const double *const row[8], double *col0, int stride
   transpose8(v);
   for (int c = 0; c < 8; ++c) _mm512_storeu_pd(col0 + c * stride, v[c]);
   // doubles 8 and 9 of each row
-  __m512d a = _mm512_castpd256_pd512(_mm256_insertf128_pd(
-      _mm256_castpd128_pd256(_mm_loadu_pd(row[0] + 8)), _mm_loadu_pd(row[1] + 8), 1));
-  a = _mm512_insertf64x4(a,
-                         _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_loadu_pd(row[2] + 8)),
-                                              _mm_loadu_pd(row[3] + 8), 1),
-                         1);
-  __m512d b = _mm512_castpd256_pd512(_mm256_insertf128_pd(
-      _mm256_castpd128_pd256(_mm_loadu_pd(row[4] + 8)), _mm_loadu_pd(row[5] + 8), 1));
-  b = _mm512_insertf64x4(b,
-                         _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_loadu_pd(row[6] + 8)),
-                                              _mm_loadu_pd(row[7] + 8), 1),
-                         1);
+  const __m512d a = load_tails4(row), b = load_tails4(row + 4);
   const __m512i even = _mm512_set_epi64(14, 12, 10, 8, 6, 4, 2, 0);
   const __m512i odd = _mm512_set_epi64(15, 13, 11, 9, 7, 5, 3, 1);
   _mm512_storeu_pd(col0 + 8 * stride, _mm512_permutex2var_pd(a, even, b));
@@ -144,14 +151,8 @@ inline void columns_to_rows(const double *col0, int stride, double *const row[8]
   const __m512d c9 = _mm512_loadu_pd(col0 + 9 * stride);
   const __m512d a = _mm512_permutex2var_pd(c8, _mm512_set_epi64(11, 3, 10, 2, 9, 1, 8, 0), c9);
   const __m512d b = _mm512_permutex2var_pd(c8, _mm512_set_epi64(15, 7, 14, 6, 13, 5, 12, 4), c9);
-  _mm_storeu_pd(row[0] + 8, _mm512_extractf64x2_pd(a, 0));
-  _mm_storeu_pd(row[1] + 8, _mm512_extractf64x2_pd(a, 1));
-  _mm_storeu_pd(row[2] + 8, _mm512_extractf64x2_pd(a, 2));
-  _mm_storeu_pd(row[3] + 8, _mm512_extractf64x2_pd(a, 3));
-  _mm_storeu_pd(row[4] + 8, _mm512_extractf64x2_pd(b, 0));
-  _mm_storeu_pd(row[5] + 8, _mm512_extractf64x2_pd(b, 1));
-  _mm_storeu_pd(row[6] + 8, _mm512_extractf64x2_pd(b, 2));
-  _mm_storeu_pd(row[7] + 8, _mm512_extractf64x2_pd(b, 3));
+  store_tails4(a, row);
+  store_tails4(b, row + 4);
 }
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic pop
@@ -524,8 +525,8 @@ void PairRubble::batch_loop(bool advance, bool apply, RunChecks &rc)
         const bool touching = rsq < radsum * radsum;
         if (touching != (touch[e] != 0))
           touch_changed(touching, touch[e], hist + (bigint) e * NHIST,
-                        j < nlocal || (orient[e] & FIRST), params[type[i]][type[j]], ri, rj,
-                        erased);
+                        counted_here(j, nlocal, orient[e] & FIRST), params[type[i]][type[j]], ri,
+                        rj, erased);
         const int k = nb;
         col[C_DX][k] = delx;
         col[C_DY][k] = dely;
@@ -657,7 +658,7 @@ void PairRubble::batch_loop(bool advance, bool apply, RunChecks &rc)
       // (with EVFLAG and RECORD 0 the tally, the record and what feeds them compile away)
       const ContactDone done = {i,
                                 j,
-                                j < nlocal || col[C_SIGN][k] > 0.0,
+                                counted_here(j, nlocal, col[C_SIGN][k] > 0.0),
                                 col[C_DELTA][k],
                                 MIN(col[C_RI][k], col[C_RJ][k]),
                                 col[C_KN][k],

@@ -34,6 +34,7 @@ SWEEP_EXAMPLES = """examples:
   rubble sweep run --grid spinup --preset low --outdir sweeps/spin -j 1 -np 2
   rubble sweep run --grid my-grid.json --outdir sweeps/mine
   rubble sweep slurm --grid spinup --preset paper -np 64 --outdir /scratch/me/spin
+  rubble sweep status --outdir sweeps/spin                 where each case stands
   rubble sweep collect --outdir sweeps/tri
   rubble sweep compare --outdir sweeps/spin --other sweeps/spin-fmm --tol 0.0833 --plot cmp.png
 """
@@ -445,6 +446,18 @@ def cmd_sweep_publish(args) -> int:
     return 0
 
 
+def cmd_sweep_status(args) -> int:
+    from .drivers import sweep
+
+    out = Path(args.outdir)
+    try:
+        st = sweep.sweep_status(out)
+    except FileNotFoundError as e:
+        raise UserError(str(e)) from None
+    print(sweep.format_status(st, args.outdir))
+    return 0
+
+
 def cmd_sweep_compare(args) -> int:
     from .drivers import sweep
 
@@ -523,6 +536,11 @@ def add_sweep(sub) -> None:
     q.add_argument("--labels", nargs=2, metavar=("REF", "OTHER"), default=None,
                    help="axis labels of the plot (default: the directory names)")
     q.set_defaults(func=cmd_sweep_compare)
+
+    q = s.add_parser("status", help="where each case of a sweep or record stands (runs nothing)",
+                     epilog="example: rubble sweep status --outdir docs/results/paper_spinup_study")
+    q.add_argument("--outdir", required=True, help="a sweep's directory or a published record")
+    q.set_defaults(func=cmd_sweep_status)
 
     q = s.add_parser("collect", help="aggregate finished cases into tables and figures")
     q.add_argument("--outdir", required=True)

@@ -16,7 +16,9 @@ The package is split by stage, and every public name is importable from here as 
 - :mod:`.grid`: the paper's grids, grid files, case names, the check of a grid before any work;
 - :mod:`.run`: running the cases (several at a time, resumable) and the SLURM job array;
 - :mod:`.cases`: the runners of one triaxial or spin-up case;
-- :mod:`.collect`: tables, figures, the comparison of two sweeps, the theory figure.
+- :mod:`.collect`: tables, figures, the comparison of two sweeps, the theory figure;
+- :mod:`.status`: where each case of a sweep or record stands, without running anything;
+- :mod:`.park`: an unfinished spin-up case or body preparation packed to go on elsewhere.
 
 The command line (``rubble sweep ...``) is in :mod:`rubble.cli`.
 
@@ -42,6 +44,7 @@ from .grid import (OPTIONAL_KEYS, REQUIRED_KEYS, SLIP_RULES, SPINUP_DENSITIES,
                    SPINUP_SOLVER_KEYS, TRIAXIAL_DECK_KEYS,
                    TRIAXIAL_PRESSURES, case_id, load_grid, spec_cases, spinup_parameter_sets,
                    triaxial_parameter_sets, validate_cases)
+from .status import format_status, last_thermo_row, sweep_status
 from .run import (RUNNERS, Progress, check_sweep, resolve_runner, result_path, run_case,
                   run_sweep, write_json_atomic, write_slurm)
 
@@ -55,4 +58,4 @@ __all__ = ["SPINUP_PRESETS", "TRIAXIAL_PRESETS", "failure_point", "spinup_case",
            "case_id", "load_grid", "spec_cases", "spinup_parameter_sets",
            "triaxial_parameter_sets", "validate_cases", "RUNNERS", "Progress", "check_sweep",
            "resolve_runner", "result_path", "run_case", "run_sweep", "write_json_atomic",
-           "write_slurm"]
+           "write_slurm", "sweep_status", "format_status", "last_thermo_row"]

@@ -20,6 +20,8 @@ seconds on ``-np`` ranks, then, from the state it settled into, for ``--steps`` 
     python bench/spinup_cost.py --quick                                     # tiny body, ~30 s
     python bench/spinup_cost.py --preset demo --settle 3000 --steps 2000    # a few minutes
     python bench/spinup_cost.py --preset paper --bodies bodies --kn-scale 0.5
+    python bench/spinup_cost.py --preset high --bodies bodies --workdir W --reuse-settle \
+        --var grav_cut=0     # the timed segments again from W's settled state, another setting
 
 ``--kn-scale f`` runs with k_N = f times the rule of params.in (to check a changed rule).
 """
@@ -81,6 +83,13 @@ def main(argv=None) -> int:
     ap.add_argument("--T-end", type=float, default=7200.0,
                     help="period where the projected path ends (s; default 2 h)")
     ap.add_argument("--holds", type=int, default=6, help="holds per T_c search (projection)")
+    ap.add_argument("--rate", type=float, default=None,
+                    help="path rate of the projection (s/s; default the sweep preset's)")
+    ap.add_argument("--var", action="append", default=[], metavar="NAME=VALUE",
+                    help="an in.spinup variable for every run (repeatable), e.g. grav_cut=0")
+    ap.add_argument("--reuse-settle", action="store_true",
+                    help="time from the settled state a run before left in --workdir (the same "
+                         "body, k_N and --settle): runs of other --var settings side by side")
     ap.add_argument("-np", type=int, default=2, help="ranks of the settling run")
     ap.add_argument("--workdir", default=None)
     a = ap.parse_args(argv)
@@ -96,6 +105,11 @@ def main(argv=None) -> int:
     r_min = float(radius.min())
     common = dict(HOLD, body=str((bdir / "body.data").resolve()),
                   params=str((bdir / "params.in").resolve()), chunk=1000, dump_every=1000)
+    for kv in a.var:
+        if "=" not in kv:
+            ap.error(f"--var {kv}: give NAME=VALUE")
+        k, val = kv.split("=", 1)
+        common[k] = val
     print(f"body {bdir}: {len(radius)} particles, r_min {r_min:g} m; settle {a.settle:g} s "
           f"on {a.np} rank(s), then {a.steps} steps on 1 and on 2 ranks")
 
@@ -109,7 +123,8 @@ def main(argv=None) -> int:
         v["kn"] = a.kn_scale * physics.contact_stiffness(float(HOLD["rho_B"]),
                                                          float(par["a_body"]), r_min)
     t0 = time.time()
-    run_deck(S.deck_path(), v, nprocs=a.np, cwd=settle, log="log.lammps")
+    if not (a.reuse_settle and (settle / "restart" / "spin.final.rst").is_file()):
+        run_deck(S.deck_path(), v, nprocs=a.np, cwd=settle, log="log.lammps")
     wall_settle = time.time() - t0
     deck = deck_numbers(settle / "log.lammps")
     print(f"k_N {deck['kn']:.4g} N/m, tau {deck['tau']:.4g} s, dt {deck['dt']:.4g} s; "
@@ -165,7 +180,7 @@ def main(argv=None) -> int:
     # (the high body has no sweep preset of its own: it is the paper's study at the study's
     # higher resolution, so its path runs at the paper preset's rate and holds)
     sp = SPINUP_PRESETS[{"paper": "paper", "high": "paper", "low": "low"}.get(a.preset, "test")]
-    rate, hold_time = sp.rate, sp.hold_time
+    rate, hold_time = (a.rate or sp.rate), sp.hold_time
     t1, t2 = (rows[n]["loop"] / rows[n]["steps"] for n in (1, 2))
     b_fix = max(2.0 * t2 - t1, 0.0)
     a_div = t1 - b_fix

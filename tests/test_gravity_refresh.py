@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from conftest import lammps_error, run_lammps
-from rubble.io import read_thermo_yaml
+from rubble.io import read_thermo_yaml, write_data
 
 pytestmark = pytest.mark.lammps
 
@@ -171,7 +171,58 @@ BAD = [
     ("fix grav all gravity/tree tol 1e-4 movers 2", "movers must be in [0, 1]"),
     ("fix grav all gravity/tree tol 1e-4 every_max 0", "every_max must be >= 1"),
     ("fix grav all gravity/tree check -1", "check must be >= 0"),
+    ("fix grav all gravity/tree tol 1e-4 mover_cut 2", "mover_cut must be in [0, 1]"),
 ]
+
+
+def _many(path) -> str:
+    """A ball of 2,000 spheres at rest (a data file, the same atoms on any number of ranks) with
+    five rattlers creeping through it."""
+    rng = np.random.default_rng(99)
+    x = rng.uniform(-1.0, 1.0, size=(8000, 3))
+    x = 200.0 * x[(x ** 2).sum(axis=1) < 1.0][:2000]
+    write_data(path / "ball.data", x, np.full(2000, 5.0), density=3000.0,
+               box=np.array([[-3000.0, 3000.0]] * 3))
+    return """
+units si
+atom_style sphere
+atom_modify map array
+boundary m m m
+read_data ball.data
+group rattlers id 11 444 901 1500 1777
+fix mv rattlers move linear 0.005 -0.003 0.002
+timestep 1
+"""
+
+
+@pytest.mark.parametrize("nprocs", [1, 2])
+def test_movers_corrections_left_out_by_the_cut_stay_within_its_bound(tmp_path, nprocs):
+    """Keyword mover_cut: five rattlers creeping through a ball of 2,000 (tol 1e-3) are movers
+    on every step after the first ~30; with mover_cut 1 their corrections of far fields are
+    left out (each bounded below tol G M / L^2 / 5), which moves the applied field against a
+    fresh exact sum (check) by less than that bound over the RMS field and not by zero; mover_cut
+    0 (every correction) and 1 take the same evaluations, and 2 ranks give what 1 gives."""
+    fields = {}
+    for cut, n in ((0, nprocs), (1, nprocs)) + ((("1 ", 1),) if nprocs == 2 else ()):
+        d = tmp_path / f"cut{cut}{n}".replace(" ", "")
+        d.mkdir(exist_ok=True)
+        run_lammps(_many(d) + f"""
+fix grav all gravity/tree mode direct tol 1e-3 mover_cut {cut} check 10
+""" + THERMO + "run 200\n", d, nprocs=n)
+        fields[cut] = _thermo(d)
+    a, b = fields[0], fields[1]
+    assert np.all(a[EVALS] == b[EVALS]) and a[EVALS][-1] == 1
+    assert np.all(a[MOVERS][5:] == 5) and np.all(b[MOVERS] == a[MOVERS])
+    # the bound over the RMS field: tol G M / L^2 over the RMS field of a uniform ball
+    # (G M / R^2 sqrt(3/5) with L = R): 1e-3 / sqrt(3/5)
+    late = slice(5, None)
+    assert np.all(np.abs(b[CHECK_MAX][late] - a[CHECK_MAX][late]) < 1e-3 / np.sqrt(0.6))
+    assert np.abs(b[CHECK_RMS][late] - a[CHECK_RMS][late]).max() > 0.0
+    # the same decisions and fields on 1 and 2 ranks
+    if nprocs == 1:
+        return
+    assert np.allclose(fields["1 "][CHECK_RMS], b[CHECK_RMS], rtol=1e-9, atol=1e-15)
+    assert np.all(fields["1 "][MOVERS] == b[MOVERS])
 
 
 @pytest.mark.parametrize("fixcmd,message", BAD, ids=[b[1] for b in BAD])

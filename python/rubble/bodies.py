@@ -90,11 +90,15 @@ PRESETS: Dict[str, BodyPreset] = {
     # the study's higher resolution (its footnote 12: ~60,700 particles): the same body, the
     # radii scaled by (18,274 / 60,700)^(1/3) = 0.670 from the paper preset's, so that the count
     # scales as (a / r)^3 with the packing of the same collapse
-    # (a collapse of 79,447 particles over 56,121 steps, in pieces of 5,000 steps; at least
-    # 4.9 h on one rank with the default field: the cheaper fields of docs/spinup.md section 1
-    # gave the low body a settled overlap at the top of the default bodies' wide spread or
-    # beyond it, unresolved, so they are not the preset's default)
-    "high": BodyPreset("high", r_min=6.7, a=530.0, prep_segment=5_000),
+    # (a collapse of 79,447 particles over 56,121 steps, in pieces of 5,000 steps: at least
+    # 4.9 h on one rank with the default field, ~1.4 h with the fmm at theta 0.8 and the
+    # error-controlled refresh at 1e-3, which is this preset's collapse field. The collapse
+    # only makes a random packing: count, eta_B, CN and alpha_1 of the low bodies it made agree
+    # with the default's within two seeds' spread; their settled overlap, an extreme that only
+    # sets k_N, was at the top of the default's spread or above it, which errs on the stiff
+    # side. docs/spinup.md section 1)
+    "high": BodyPreset("high", r_min=6.7, a=530.0, prep_segment=5_000,
+                       collapse_gravity=("fmm", 0.8, 1e-3)),
     # lower resolution of the same body (~5,000 particles; the study's ~5,400)
     "low": BodyPreset("low", r_min=15.0, a=530.0),
     # the demo body (~800 particles), same size and shape

@@ -184,7 +184,8 @@ def add_spinup(sub) -> None:
                         "from its last piece when the same command runs again")
     q.add_argument("--collapse-gravity", nargs=3, default=None, metavar=("MODE", "THETA", "TOL"),
                    help="fix gravity/tree's mode (tree, fmm), opening angle and refresh "
-                        "tolerance during the collapse (default: the preset's)")
+                        "tolerance during the collapse (default: the preset's: tree 0.6 0, "
+                        "the high preset fmm 0.8 1e-3)")
     _np(q)
     q.set_defaults(func=cmd_spinup_prepare)
 

@@ -75,6 +75,7 @@ FixGravityTree::FixGravityTree(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, nar
 {
   rubble::gravity::Settings gs;           // tree: G, theta, order, mode, softening, ...
   rubble::gravity::RefreshSettings rs;    // reuse: every_max, movers, momentum (and tol)
+  rs.cut = 0.1;                           // the fix's default mover_cut (the library's is 0)
   bool every_given = false;
 
   int iarg = 3;
@@ -83,7 +84,8 @@ FixGravityTree::FixGravityTree(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, nar
     if (iarg + 1 >= narg)
       error->all(FLERR,
                  "fix gravity/tree: keyword '{}' needs a value (fix ID group gravity/tree "
-                 "[theta t] [order 0|2|3] [every k] [tol e] [every_max n] [movers f] [check n] "
+                 "[theta t] [order 0|2|3] [every k] [tol e] [every_max n] [movers f] [mover_cut f] "
+                 "[check n] "
                  "[G g] [mode tree|fmm|direct] [soft eps|auto] [simd yes|no] [leaf n] [ngroup n]"
                  " [momentum yes|no])",
                  key);
@@ -124,6 +126,11 @@ FixGravityTree::FixGravityTree(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, nar
       rs.movers = num();
       if (!(rs.movers >= 0.0) || !(rs.movers <= 1.0))
         bad("movers must be in [0, 1] (fraction of the group re-evaluated before a refresh)");
+    } else if (key == "mover_cut") {
+      rs.cut = num();
+      if (!(rs.cut >= 0.0) || !(rs.cut <= 1.0))
+        bad("mover_cut must be in [0, 1] (share of tol x G M / L^2 that the movers' corrections "
+            "left out may add to a field; 0 = every correction)");
     } else if (key == "check") {
       check_every = inum();
       if (check_every < 0) bad("check must be >= 0 (steps; 0 = off)");
@@ -156,7 +163,8 @@ FixGravityTree::FixGravityTree(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, nar
     } else {
       error->all(FLERR,
                  "fix gravity/tree: unknown keyword '{}' (known: theta, order, every, tol, "
-                 "every_max, movers, check, G, mode, soft, simd, leaf, ngroup, momentum)",
+                 "every_max, movers, mover_cut, check, G, mode, soft, simd, leaf, ngroup, "
+                 "momentum)",
                  key);
     }
     iarg += 2;

@@ -12,6 +12,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numeric>
 
 using namespace rubble::gravity;
@@ -201,6 +202,7 @@ void Refresh::set_reference()
     for (int d = 0; d < 3; ++d)
       r2 += fm[s] * (fx0[3 * s + d] - ref_com[d]) * (fx0[3 * s + d] - ref_com[d]);
   ref_size = mt > 0.0 ? std::sqrt(5.0 / 3.0 * r2 / mt) : 0.0;
+  ref_mass = mt;
 }
 
 /* ----------------------------------------------------------------------
@@ -505,6 +507,42 @@ Reuse Refresh::reuse_movers(int n, const int *idx, const double *m, int nmov, do
   std::vector<double> qa(3 * (size_t) nq), qp(nq);
   if (nq > 0) tree_.evaluate_points(nq, qy.data(), qs.data(), qa.data(), qp.data());
 
+  // Where a correction may be left out (RefreshSettings::cut). Mover j's correction of the
+  // field at particle i is K(y_j - y_i) - K(x0_j - t_i), with K(r) = m_j r / |r|^3 (G = 1) and
+  // t_i where i's reused field was taken (x0_i, or y_i for a mover). The two arguments differ by
+  // Delta = (y_j - x0_j) - (y_i - t_i), |Delta| <= D_j = |y_j - x0_j| + (the largest offset of
+  // a non-mover), and the Jacobian of K has norm 2 m_j / |r|^3, so along the segment between
+  // them the correction is at most 2 m_j D_j / (|x0_j - t_i| - D_j)^3 (Plummer softening only
+  // lowers it). It is below the share b = cut tol M / L^2 / nmov wherever
+  // |x0_j - t_i| >= R_j = D_j + (2 m_j D_j / b)^(1/3): there it is left out. Every process
+  // takes the same decisions (stored positions, gathered movers, a reduced maximum).
+  std::vector<double> cut_x, cut_r2;    // per mover in stored order: x0_j (3), R_j^2
+  {
+    double dnm = 0.0;
+    for (int k = 0; k < n; ++k) {
+      if (is_mover[k]) continue;
+      const double *yk = &y[3 * (size_t) k], *x0 = &fx0[3 * (size_t) idx[k]];
+      const double dx = yk[0] - x0[0], dy = yk[1] - x0[1], dz = yk[2] - x0[2];
+      dnm = std::max(dnm, dx * dx + dy * dy + dz * dz);
+    }
+    dnm = std::sqrt(dnm);
+    comm.max(&dnm, 1);
+    const double L = ref_size > 0.0 ? ref_size : 1.0;
+    const double share = rset.cut * rset.tol * ref_mass / (L * L) / std::max(nmov, 1);
+    cut_x.reserve(3 * (size_t) nmov);
+    cut_r2.reserve(nmov);
+    for (const int o : order) {
+      const double *r = &all[5 * (size_t) o];
+      const double *xj = &fx0[3 * (size_t) r[0]];
+      const double dx = r[2] - xj[0], dy = r[3] - xj[1], dz = r[4] - xj[2];
+      const double D = std::sqrt(dx * dx + dy * dy + dz * dz) + dnm;
+      const double R = share > 0.0 ? D + std::cbrt(2.0 * r[1] * D / share)
+                                   : std::numeric_limits<double>::infinity();
+      cut_x.insert(cut_x.end(), xj, xj + 3);
+      cut_r2.push_back(R * R);
+    }
+  }
+
   // the field of every local particle in the reference frame, corrected for the movers as
   // sources, then turned by R; the energy to first order in the residual offsets
   const double G = settings().G, e2 = settings().softening * settings().softening;
@@ -530,12 +568,14 @@ Reuse Refresh::reuse_movers(int n, const int *idx, const double *m, int nmov, do
     // with G = 1, per mover j: + its term from y_j, - its term from x0_j at `told` (each a
     // single source of the particle-particle kernel)
     kernels::Field da{0.0, 0.0, 0.0, 0.0};
-    for (const int o : order) {
-      const double *r = &all[5 * (size_t) o];
+    for (int io = 0; io < nmov; ++io) {
+      const double *xj = &cut_x[3 * (size_t) io];
+      const double cx = xj[0] - told[0], cy = xj[1] - told[1], cz = xj[2] - told[2];
+      if (cx * cx + cy * cy + cz * cz >= cut_r2[io]) continue;
+      const double *r = &all[5 * (size_t) order[io]];
       const int sj = static_cast<int>(r[0]);
       if (sj == s) continue;
       kernels::pp_scalar(r + 2, r + 3, r + 4, r + 1, 0, 1, yk[0], yk[1], yk[2], e2, da);
-      const double *xj = &fx0[3 * (size_t) sj];
       kernels::Field old{0.0, 0.0, 0.0, 0.0};
       kernels::pp_scalar(xj, xj + 1, xj + 2, &fm[sj], 0, 1, told[0], told[1], told[2], e2, old);
       da.ax -= old.ax;

@@ -58,6 +58,10 @@ struct RefreshSettings {
   int every_max = 1000;     // reuse at most this many steps after the refresh
   double movers = 0.005;    // largest fraction of the particles summed alone before a refresh
   bool momentum = true;     // take out the net force and torque (modes tree and fmm)
+  // leave out a mover's correction of a particle's field where it is bounded below
+  // cut x tol x G M / L^2 / (number of movers), M the group's mass and L its size (0: every
+  // pair, the exact corrections): at most cut x tol x G M / L^2 in all on any particle
+  double cut = 0.0;
 };
 
 // What one reuse() did. When ok is false the field must be recomputed (on every process).
@@ -138,6 +142,7 @@ class Refresh {
   std::vector<double> facc, fphi, fx0, fm;    // stored order
   double ref_com[3] = {0, 0, 0};              // centre of mass at the refresh
   double ref_size = 0.0;                      // L = sqrt(5/3) x the mass-weighted RMS radius there
+  double ref_mass = 0.0;                      // M, the stored particles' mass
   std::vector<char> fit_out;                  // stored order: left out of the rigid fit (movers)
   bool fit_ref_valid = false;                 // fit_mass, fit_com hold the fitted particles' values
   double fit_mass = 0.0, fit_com[3] = {0, 0, 0};

@@ -498,6 +498,55 @@ void movers_exact()
   }
 }
 
+// RefreshSettings::cut: a mover's correction of a particle's field is left out only where it
+// is bounded below cut tol G M / L^2 / (number of movers), so the field differs from the one with
+// every correction (cut 0) by at most cut tol G M / L^2 on any particle. A ball of 4,000 at rest
+// with small offsets everywhere (below the tolerance: no movers) and 25 rattlers moved by 2 m
+// (movers), mode direct (no balance, so the difference is the left-out corrections alone): the
+// difference is within the bound and not zero, and with cut 0 the field is the exact scheme's.
+void movers_cut()
+{
+  const Body b = random_ball(4000, 500.0, 8.0, 51);
+  const double tol = 1e-3, cut = 1.0;
+  std::vector<double> disp = offsets(b, 0.3 * tol, 52);
+  Rng rng(53);
+  int nmov = 0;
+  for (int s = 7; s < b.n(); s += b.n() / 24, ++nmov) {
+    double u[3];
+    rng.direction(u);
+    for (int d = 0; d < 3; ++d) disp[3 * s + d] = 2.0 * u[d];
+  }
+  double M = 0.0, c[3] = {0, 0, 0}, r2 = 0.0;
+  for (int i = 0; i < b.n(); ++i) {
+    M += b.m[i];
+    for (int d = 0; d < 3; ++d) c[d] += b.m[i] * b.x[3 * i + d];
+  }
+  for (double &v : c) v /= M;
+  for (int i = 0; i < b.n(); ++i)
+    for (int d = 0; d < 3; ++d) r2 += b.m[i] * (b.x[3 * i + d] - c[d]) * (b.x[3 * i + d] - c[d]);
+  const double L2 = 5.0 / 3.0 * r2 / M, bound = cut * tol * G * M / L2;
+  double Rt[9];
+  rotation(AXIS, 0.2, Rt);
+  RefreshSettings all = reuse_settings(tol, 0.01), some = all;
+  some.cut = cut;
+  Kept k0(b, settings(Mode::direct), all), k1(b, settings(Mode::direct), some);
+  Local l0 = moved(b, Rt, SHIFT, disp, 54), l1 = moved(b, Rt, SHIFT, disp, 54);
+  const Reuse u0 = reuse(k0.r, l0), u1 = reuse(k1.r, l1);
+  double dmax = 0.0;
+  for (int j = 0; j < l0.n(); ++j) {
+    const double d[3] = {l1.acc[3 * j] - l0.acc[3 * j], l1.acc[3 * j + 1] - l0.acc[3 * j + 1],
+                         l1.acc[3 * j + 2] - l0.acc[3 * j + 2]};
+    dmax = std::max(dmax, norm3(d));
+  }
+  std::printf("  movers %d / %d: largest change of a field by the cut %.3e = %.3f of the bound "
+              "cut tol G M / L^2 = %.3e (the RMS field %.3e)\n",
+              u0.movers, u1.movers, dmax, dmax / bound, bound, rms3(l0.acc));
+  CHECK_MSG(u0.ok && u1.ok && u0.movers == nmov && u1.movers == nmov, "ok %d %d movers %d %d",
+            u0.ok, u1.ok, u0.movers, u1.movers);
+  CHECK_MSG(dmax <= bound && dmax > 1e-6 * bound, "change %.3g against the bound %.3g", dmax,
+            bound);
+}
+
 // A rigidly moved body that has also been stretched a little, as a spinning rubble pile
 // elongates: x - c -> (1 + eps S)(x - c) with S = 1.5 u u^T - 0.5 (volume kept, largest
 // stretch eps along u), eps = tol / 2, so that every particle is off the rigid motion by at
@@ -812,6 +861,7 @@ const RubbleTest::Case cases[] = {
     {"best_rotation", best_rotation},
     {"rigid_motion", rigid_motion},
     {"movers_exact", movers_exact},
+    {"movers_cut", movers_cut},
     {"stretch_within_tol", stretch_within_tol},
     {"momentum_balance", momentum_balance},
     {"decisions", decisions},

@@ -21,6 +21,11 @@ prints, side by side:
     python bench/gravity_refresh.py --preset low --t-max 20000 -np 2 --grav-mode fmm
 
 ``--body DIR`` uses an already prepared body (``DIR/body.data``, ``DIR/params.in``).
+``--cuts`` adds runs at ``--cut-tol`` with other values of the keyword mover_cut (the far
+corrections of the movers left out), from a settled state given by ``--restart``:
+
+    python bench/gravity_refresh.py --body bodies/high --restart W/settle/restart/spin.final.rst \
+        --settle 3000 --t-max 300 --tols --cuts 0 0.01 0.1 1 --no-reference --check 50
 """
 
 from __future__ import annotations
@@ -69,7 +74,15 @@ def main(argv=None) -> int:
     ap.add_argument("--body", default=None, help="directory of a prepared body")
     ap.add_argument("--settle", type=float, default=None, help="settling hold before (s)")
     ap.add_argument("--t-max", type=float, default=None, help="measured hold time (s)")
-    ap.add_argument("--tols", type=float, nargs="+", default=[1e-5, 3e-5, 1e-4, 3e-4, 1e-3])
+    ap.add_argument("--tols", type=float, nargs="*", default=[1e-5, 3e-5, 1e-4, 3e-4, 1e-3])
+    ap.add_argument("--cuts", type=float, nargs="*", default=[],
+                    help="also runs at tol --cut-tol with these mover_cut values (in.spinup "
+                         "grav_cut; the other runs use the deck's default, 0.1)")
+    ap.add_argument("--cut-tol", type=float, default=1e-4)
+    ap.add_argument("--restart", default=None,
+                    help="start every run from this settled restart file (no settling run)")
+    ap.add_argument("--no-reference", action="store_true",
+                    help="leave out the every-step run (the first run is the reference)")
     ap.add_argument("--check", type=int, default=100, help="steps between field checks")
     ap.add_argument("--grav-mode", default="tree")
     ap.add_argument("-np", type=int, default=1)
@@ -93,26 +106,36 @@ def main(argv=None) -> int:
     common = dict(HOLD, body=str((bdir / "body.data").resolve()),
                   params=str((bdir / "params.in").resolve()), grav_mode=a.grav_mode,
                   chunk=1000, dump_every=1000)
-    start = work / "settle"
-    start.mkdir(exist_ok=True)
-    run_deck(S.deck_path(), dict(common, t_max=settle), nprocs=a.np, cwd=start, log="log.lammps")
-    rst = start / "restart" / "spin.final.rst"
+    if a.restart:
+        rst = Path(a.restart)
+    else:
+        start = work / "settle"
+        start.mkdir(exist_ok=True)
+        run_deck(S.deck_path(), dict(common, t_max=settle), nprocs=a.np, cwd=start,
+                 log="log.lammps")
+        rst = start / "restart" / "spin.final.rst"
 
     rows = []
     ref = None
-    for tol in [0.0] + list(a.tols):
-        name = "every_step" if tol == 0 else f"tol_{tol:g}"
+    runs = ([] if a.no_reference else [(0.0, None)]) + [(t, None) for t in a.tols] + \
+        [(a.cut_tol, c) for c in a.cuts]
+    for tol, cut in runs:
+        name = "every_step" if tol == 0 else f"tol_{tol:g}" + (
+            "" if cut is None else f"_cut_{cut:g}")
         d = work / name
         d.mkdir(exist_ok=True)
+        # the runs end at the hold's end: settle + t_max of the time kept in the restart file
         v = dict(common, restart_from=str(rst.resolve()), t_max=settle + t_max, grav_tol=tol,
                  grav_check=a.check if tol else 0)
+        if cut is not None:
+            v["grav_cut"] = cut
         t0 = time.time()
         run_deck(S.deck_path(), v, nprocs=a.np, cwd=d, log="log.lammps")
         wall = time.time() - t0
         loop, modify, pair, steps = timing(d / "log.lammps")
         th = S.read_path(d)
         x = last_frame(d)  # the deck dumps every chunk: the runs end on the same step
-        row = dict(tol=tol, steps=steps, evals=float(th["grav_evals"][-1] - th["grav_evals"][0]), wall=wall,
+        row = dict(tol=tol, cut=cut, steps=steps, evals=float(th["grav_evals"][-1] - th["grav_evals"][0]), wall=wall,
                    loop=loop, modify=modify, pair=pair,
                    movers=float(np.mean(th["grav_movers"])),
                    err=float(np.mean(th["grav_err"][th["grav_err"] > 0]))
@@ -128,16 +151,18 @@ def main(argv=None) -> int:
         print(f"  {name}: {steps} steps, {row['evals']:.0f} evaluations, {wall:.1f} s")
 
     base = rows[0]
-    print("\n| tol | evaluations / 1000 steps | movers | field error (RMS) | ms / step | fixes share "
-          "| speed-up | RMS / max position diff (r_min) | alpha_1 |")
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("\n| tol | mover_cut | evaluations / 1000 steps | movers | field error (RMS) | ms / step "
+          "| fixes share | speed-up | RMS / max position diff (r_min) | alpha_1 |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         ms = 1e3 * r["loop"] / r["steps"]
-        print(f"| {r['tol']:g} | {1e3 * r['evals'] / r['steps']:.1f} | {r['movers']:.1f} "
+        cut = "0.1 (default)" if r["cut"] is None and r["tol"] else (
+            "" if r["cut"] is None else f"{r['cut']:g}")
+        print(f"| {r['tol']:g} | {cut} | {1e3 * r['evals'] / r['steps']:.1f} | {r['movers']:.1f} "
               f"| {r['err']:.2e} | {ms:.2f} | {100 * r['modify'] / r['loop']:.0f}% "
               f"| {base['loop'] / base['steps'] / (r['loop'] / r['steps']):.2f}x "
               f"| {r['dx_rms']:.2e} / {r['dx_max']:.2e} | {r['alpha1']:.5f} |")
-    print(f"\n(every-step reference: {1e3 * base['loop'] / base['steps']:.2f} ms/step, pair "
+    print(f"\n(reference, the first row: {1e3 * base['loop'] / base['steps']:.2f} ms/step, pair "
           f"{1e3 * base['pair'] / base['steps']:.2f} ms/step; work files in {work})")
     return 0
 

@@ -516,7 +516,7 @@ Reuse Refresh::reuse_movers(int n, const int *idx, const double *m, int nmov, do
   // lowers it). It is below the share b = cut tol M / L^2 / nmov wherever
   // |x0_j - t_i| >= R_j = D_j + (2 m_j D_j / b)^(1/3): there it is left out. Every process
   // takes the same decisions (stored positions, gathered movers, a reduced maximum).
-  std::vector<double> cut_x, cut_r2;    // per mover in stored order: x0_j (3), R_j^2
+  std::vector<double> cut_x, cut_r, cut_r2;    // per mover in stored order: x0_j (3), R_j, R_j^2
   {
     double dnm = 0.0;
     for (int k = 0; k < n; ++k) {
@@ -530,6 +530,7 @@ Reuse Refresh::reuse_movers(int n, const int *idx, const double *m, int nmov, do
     const double L = ref_size > 0.0 ? ref_size : 1.0;
     const double share = rset.cut * rset.tol * ref_mass / (L * L) / std::max(nmov, 1);
     cut_x.reserve(3 * (size_t) nmov);
+    cut_r.reserve(nmov);
     cut_r2.reserve(nmov);
     for (const int o : order) {
       const double *r = &all[5 * (size_t) o];
@@ -539,6 +540,7 @@ Reuse Refresh::reuse_movers(int n, const int *idx, const double *m, int nmov, do
       const double R = share > 0.0 ? D + std::cbrt(2.0 * r[1] * D / share)
                                    : std::numeric_limits<double>::infinity();
       cut_x.insert(cut_x.end(), xj, xj + 3);
+      cut_r.push_back(R);
       cut_r2.push_back(R * R);
     }
   }
@@ -548,50 +550,83 @@ Reuse Refresh::reuse_movers(int n, const int *idx, const double *m, int nmov, do
   const double G = settings().G, e2 = settings().softening * settings().softening;
   double corr = 0.0;
   int iq = 0;
-  for (int k = 0; k < n; ++k) {
-    const int s = idx[k];
-    const double mk = m[k];
-    const double *yk = &y[3 * (size_t) k];
-    const double *x0 = &fx0[3 * (size_t) s];
-    double a[3], ph;
-    const double *told;    // where the stored (or walked) field holds the movers' old terms
-    if (is_mover[k]) {
-      for (int d = 0; d < 3; ++d) a[d] = qa[3 * (size_t) iq + d];
-      ph = qp[iq];
-      ++iq;
-      told = yk;
-    } else {
-      for (int d = 0; d < 3; ++d) a[d] = facc[3 * (size_t) s + d];
-      ph = fphi[s];
-      told = x0;
+  // The particles go in blocks of consecutive local ones (near each other: LAMMPS sorts atoms
+  // in space): a mover is tried on a block only if its sphere R_j reaches the block's bounding
+  // sphere (centre c, radius h: |x0_j - t| < R_j for a t of the block needs |x0_j - c| < R_j + h).
+  // The same pairs as trying every particle alone, in the same order.
+  constexpr int BLOCK = 32;
+  std::vector<int> near;
+  near.reserve(nmov);
+  for (int k0 = 0; k0 < n; k0 += BLOCK) {
+    const int k1 = std::min(n, k0 + BLOCK);
+    double lo[3], hi[3];
+    for (int d = 0; d < 3; ++d) {
+      lo[d] = std::numeric_limits<double>::infinity();
+      hi[d] = -lo[d];
     }
-    // with G = 1, per mover j: + its term from y_j, - its term from x0_j at `told` (each a
-    // single source of the particle-particle kernel)
-    kernels::Field da{0.0, 0.0, 0.0, 0.0};
+    for (int k = k0; k < k1; ++k) {
+      const double *t = is_mover[k] ? &y[3 * (size_t) k] : &fx0[3 * (size_t) idx[k]];
+      for (int d = 0; d < 3; ++d) {
+        lo[d] = std::min(lo[d], t[d]);
+        hi[d] = std::max(hi[d], t[d]);
+      }
+    }
+    const double c[3] = {0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), 0.5 * (lo[2] + hi[2])};
+    const double h =
+        0.5 * std::sqrt((hi[0] - lo[0]) * (hi[0] - lo[0]) + (hi[1] - lo[1]) * (hi[1] - lo[1]) +
+                        (hi[2] - lo[2]) * (hi[2] - lo[2]));
+    near.clear();
     for (int io = 0; io < nmov; ++io) {
       const double *xj = &cut_x[3 * (size_t) io];
-      const double cx = xj[0] - told[0], cy = xj[1] - told[1], cz = xj[2] - told[2];
-      if (cx * cx + cy * cy + cz * cz >= cut_r2[io]) continue;
-      const double *r = &all[5 * (size_t) order[io]];
-      const int sj = static_cast<int>(r[0]);
-      if (sj == s) continue;
-      kernels::pp_scalar(r + 2, r + 3, r + 4, r + 1, 0, 1, yk[0], yk[1], yk[2], e2, da);
-      kernels::Field old{0.0, 0.0, 0.0, 0.0};
-      kernels::pp_scalar(xj, xj + 1, xj + 2, &fm[sj], 0, 1, told[0], told[1], told[2], e2, old);
-      da.ax -= old.ax;
-      da.ay -= old.ay;
-      da.az -= old.az;
-      da.ph -= old.ph;
+      const double dx = xj[0] - c[0], dy = xj[1] - c[1], dz = xj[2] - c[2];
+      const double reach = (cut_r[io] + h) * (1.0 + 1e-12);
+      if (dx * dx + dy * dy + dz * dz < reach * reach) near.push_back(io);
     }
-    a[0] += G * da.ax;
-    a[1] += G * da.ay;
-    a[2] += G * da.az;
-    ph += G * da.ph;
-    if (!is_mover[k])
-      for (int d = 0; d < 3; ++d) corr -= mk * facc[3 * (size_t) s + d] * (yk[d] - x0[d]);
-    corr += 0.5 * mk * (ph - fphi[s]);
-    for (int d = 0; d < 3; ++d) acc[3 * k + d] = a[d];
-    phi[k] = ph;
+    for (int k = k0; k < k1; ++k) {
+      const int s = idx[k];
+      const double mk = m[k];
+      const double *yk = &y[3 * (size_t) k];
+      const double *x0 = &fx0[3 * (size_t) s];
+      double a[3], ph;
+      const double *told;    // where the stored (or walked) field holds the movers' old terms
+      if (is_mover[k]) {
+        for (int d = 0; d < 3; ++d) a[d] = qa[3 * (size_t) iq + d];
+        ph = qp[iq];
+        ++iq;
+        told = yk;
+      } else {
+        for (int d = 0; d < 3; ++d) a[d] = facc[3 * (size_t) s + d];
+        ph = fphi[s];
+        told = x0;
+      }
+      // with G = 1, per mover j: + its term from y_j, - its term from x0_j at `told` (each a
+      // single source of the particle-particle kernel)
+      kernels::Field da{0.0, 0.0, 0.0, 0.0};
+      for (const int io : near) {
+        const double *xj = &cut_x[3 * (size_t) io];
+        const double cx = xj[0] - told[0], cy = xj[1] - told[1], cz = xj[2] - told[2];
+        if (cx * cx + cy * cy + cz * cz >= cut_r2[io]) continue;
+        const double *r = &all[5 * (size_t) order[io]];
+        const int sj = static_cast<int>(r[0]);
+        if (sj == s) continue;
+        kernels::pp_scalar(r + 2, r + 3, r + 4, r + 1, 0, 1, yk[0], yk[1], yk[2], e2, da);
+        kernels::Field old{0.0, 0.0, 0.0, 0.0};
+        kernels::pp_scalar(xj, xj + 1, xj + 2, &fm[sj], 0, 1, told[0], told[1], told[2], e2, old);
+        da.ax -= old.ax;
+        da.ay -= old.ay;
+        da.az -= old.az;
+        da.ph -= old.ph;
+      }
+      a[0] += G * da.ax;
+      a[1] += G * da.ay;
+      a[2] += G * da.az;
+      ph += G * da.ph;
+      if (!is_mover[k])
+        for (int d = 0; d < 3; ++d) corr -= mk * facc[3 * (size_t) s + d] * (yk[d] - x0[d]);
+      corr += 0.5 * mk * (ph - fphi[s]);
+      for (int d = 0; d < 3; ++d) acc[3 * k + d] = a[d];
+      phi[k] = ph;
+    }
   }
   if (balanced()) {
     // the same balance as after an evaluation, in the frame of the refresh (positions y about

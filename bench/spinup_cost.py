@@ -176,10 +176,8 @@ def main(argv=None) -> int:
         print(f"| {n} | {1e3 * b['loop'] / b['steps']:.2f} | {shares} "
               f"| {100 * b['gravity'] / b['loop']:.1f}% | {1e3 * b['evals'] / b['steps']:.2f} |")
 
-    # projections
-    # (the high body has no sweep preset of its own: it is the paper's study at the study's
-    # higher resolution, so its path runs at the paper preset's rate and holds)
-    sp = SPINUP_PRESETS[{"paper": "paper", "high": "paper", "low": "low"}.get(a.preset, "test")]
+    # projections, at the sweep preset of the same body (test for the others)
+    sp = SPINUP_PRESETS[a.preset if a.preset in ("low", "paper", "high") else "test"]
     rate, hold_time = (a.rate or sp.rate), sp.hold_time
     t1, t2 = (rows[n]["loop"] / rows[n]["steps"] for n in (1, 2))
     b_fix = max(2.0 * t2 - t1, 0.0)

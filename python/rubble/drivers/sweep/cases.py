@@ -76,12 +76,22 @@ TRIAXIAL_PRESETS = {"test": TriaxialSweepPreset("tiny", 0.1, 0.04),
                     "low": TriaxialSweepPreset("small", 0.1, 0.06),
                     # (0.1/s on the paper specimen too: within 0.2 degree in phi and 1.5% in the
                     # peak of 0.05/s for its strongest set at 50 kPa, docs/accuracy.md)
-                    "paper": TriaxialSweepPreset("paper", 0.1, 0.10)}
+                    "paper": TriaxialSweepPreset("paper", 0.1, 0.10),
+                    # the study has one triaxial resolution (~14,000 grains): the high
+                    # spin-up preset's material is calibrated on the paper specimen
+                    "high": TriaxialSweepPreset("paper", 0.1, 0.10)}
 SPINUP_PRESETS = {
     "test": SpinupSweepPreset("tiny", 0.3, 300.0, 2000.0, segment=4_000),
     "low": SpinupSweepPreset("low", 0.1, 120.0, 4000.0, segment=50_000, dump_every=10_000),
     "paper": SpinupSweepPreset("paper", 0.01, 60.0, 8000.0, segment=200_000,
                                restart_every=50_000, dump_every=100_000),
+    # the study's higher resolution (~60,700 particles; 62,312 in the body of seed 1): the
+    # paper preset's holds and tolerance, the path at 0.03 s/s, the slowest rate of the rate
+    # study (docs/accuracy.md: T_c by holds did not move from 0.03 to 0.3 s/s), so that a case
+    # takes about 12 h on 2 cores (8.2 ms a quiet step, 3.8 million steps of path; at 0.01 s/s
+    # the path alone would take 26 h; docs/spinup.md section 1). A restart file is 43 MB.
+    "high": SpinupSweepPreset("high", 0.03, 60.0, 8000.0, segment=100_000,
+                              restart_every=50_000, dump_every=100_000),
 }
 # the sweep's resolution presets: one name per row of both tables
 PRESETS = tuple(TRIAXIAL_PRESETS)

@@ -272,19 +272,32 @@ void net(const std::vector<double> &x, const std::vector<double> &m, const std::
   torque = norm3(T) / ts;
 }
 
+// the body's mass M, centre of mass c and size L = sqrt(5/3) r_rms (the error estimate's)
+struct MassSize {
+  double M = 0.0, c[3] = {0, 0, 0}, L = 0.0;
+};
+MassSize mass_size(const Body &b)
+{
+  MassSize ms;
+  double r2 = 0.0;
+  for (int i = 0; i < b.n(); ++i) {
+    ms.M += b.m[i];
+    for (int d = 0; d < 3; ++d) ms.c[d] += b.m[i] * b.x[3 * i + d];
+  }
+  for (double &v : ms.c) v /= ms.M;
+  for (int i = 0; i < b.n(); ++i)
+    for (int d = 0; d < 3; ++d)
+      r2 += b.m[i] * (b.x[3 * i + d] - ms.c[d]) * (b.x[3 * i + d] - ms.c[d]);
+  ms.L = std::sqrt(5.0 / 3.0 * r2 / ms.M);
+  return ms;
+}
+
 // random offsets of every particle, |offset_i| uniform in [0, amp max(|x_i - c|, L)] about the
 // centre of mass c, with L = sqrt(5/3) r_rms (the size of the error estimate)
 std::vector<double> offsets(const Body &b, double amp, uint64_t seed)
 {
-  double M = 0.0, c[3] = {0, 0, 0}, r2 = 0.0;
-  for (int i = 0; i < b.n(); ++i) {
-    M += b.m[i];
-    for (int d = 0; d < 3; ++d) c[d] += b.m[i] * b.x[3 * i + d];
-  }
-  for (double &v : c) v /= M;
-  for (int i = 0; i < b.n(); ++i)
-    for (int d = 0; d < 3; ++d) r2 += b.m[i] * (b.x[3 * i + d] - c[d]) * (b.x[3 * i + d] - c[d]);
-  const double L = std::sqrt(5.0 / 3.0 * r2 / M);
+  const MassSize ms = mass_size(b);
+  const double *c = ms.c, L = ms.L;
   Rng rng(seed);
   std::vector<double> o(3 * (size_t) b.n());
   for (int i = 0; i < b.n(); ++i) {
@@ -516,15 +529,8 @@ void movers_cut()
     rng.direction(u);
     for (int d = 0; d < 3; ++d) disp[3 * s + d] = 2.0 * u[d];
   }
-  double M = 0.0, c[3] = {0, 0, 0}, r2 = 0.0;
-  for (int i = 0; i < b.n(); ++i) {
-    M += b.m[i];
-    for (int d = 0; d < 3; ++d) c[d] += b.m[i] * b.x[3 * i + d];
-  }
-  for (double &v : c) v /= M;
-  for (int i = 0; i < b.n(); ++i)
-    for (int d = 0; d < 3; ++d) r2 += b.m[i] * (b.x[3 * i + d] - c[d]) * (b.x[3 * i + d] - c[d]);
-  const double L2 = 5.0 / 3.0 * r2 / M, bound = cut * tol * G * M / L2;
+  const MassSize ms = mass_size(b);
+  const double bound = cut * tol * G * ms.M / (ms.L * ms.L);
   double Rt[9];
   rotation(AXIS, 0.2, Rt);
   RefreshSettings all = reuse_settings(tol, 0.01), some = all;
@@ -562,15 +568,8 @@ void stretch_within_tol()
   const Body b = random_ball(1200, 500.0, 20.0, 51);
   double Rt[9];
   rotation(AXIS, 2.0, Rt);
-  double M = 0.0, c[3] = {0, 0, 0}, r2 = 0.0;
-  for (int i = 0; i < b.n(); ++i) {
-    M += b.m[i];
-    for (int d = 0; d < 3; ++d) c[d] += b.m[i] * b.x[3 * i + d];
-  }
-  for (double &v : c) v /= M;
-  for (int i = 0; i < b.n(); ++i)
-    for (int d = 0; d < 3; ++d) r2 += b.m[i] * (b.x[3 * i + d] - c[d]) * (b.x[3 * i + d] - c[d]);
-  const double L = std::sqrt(5.0 / 3.0 * r2 / M);
+  const MassSize ms = mass_size(b);
+  const double *c = ms.c, L = ms.L;
   const double u[3] = {0.48, 0.6, 0.64};    // unit vector
   double err[2];
   for (int pass = 0; pass < 2; ++pass) {

@@ -438,7 +438,10 @@ def _write_spinup_figures(outdir: Path, results: List[dict]) -> None:
     for name, scaled in (("spinup_Tc_cohesion.png", False), ("spinup_density_scaling.png", True)):
         fig = Figure(figsize=(9.6, 3.8))
         ax1, ax2 = fig.subplots(1, 2)
-        for rho in dens:
+        # one colour per bulk density in both panels; T_c solid, the disruption dashed;
+        # mu_S by marker and line style
+        for j, rho in enumerate(dens):
+            col = f"C{j}"
             sel = sorted((r for r in coh if r["params"]["rho_bulk"] == rho),
                          key=lambda r: r["params"]["c"])
             f = [math.sqrt(_true_density(r) / 1e3) if scaled else 1.0 for r in sel]
@@ -446,10 +449,11 @@ def _write_spinup_figures(outdir: Path, results: List[dict]) -> None:
                 ax1.errorbar([r["params"]["c"] for r in sel],
                              [r["result"]["T_c"] * k for r, k in zip(sel, f)],
                              yerr=[[err(r) * k for r, k in zip(sel, f)], [0] * len(sel)],
-                             marker="o", capsize=3, label=f"T_c, rho_B {rho / 1e3:g} g/cc")
+                             marker="o", color=col, capsize=3,
+                             label=f"T_c, rho_B {rho / 1e3:g} g/cc")
                 ax1.plot([r["params"]["c"] for r in sel],
                          [r["result"].get("T_disruption_h", np.nan) * k for r, k in zip(sel, f)],
-                         "x--", lw=0.8, label=f"disruption, {rho / 1e3:g} g/cc")
+                         "x--", color=col, lw=0.8, label=f"disruption, {rho / 1e3:g} g/cc")
             fric = sorted((r for r in done if r["params"]["rho_bulk"] == rho
                            and r["params"].get("c", 0) == 0), key=lambda r: r["params"]["beta"])
             for mu in sorted({r["params"]["mu_s"] for r in fric}):
@@ -458,8 +462,8 @@ def _write_spinup_figures(outdir: Path, results: List[dict]) -> None:
                 ax2.errorbar([r["params"]["beta"] for r in sm],
                              [r["result"]["T_c"] * k for r, k in zip(sm, g)],
                              yerr=[[err(r) * k for r, k in zip(sm, g)], [0] * len(sm)],
-                             marker="os"[int(mu > 0.5)], capsize=3,
-                             label=f"mu_S {mu:g}, {rho / 1e3:g} g/cc")
+                             marker="os"[int(mu > 0.5)], ls="-" if mu <= 0.5 else "--",
+                             color=col, capsize=3, label=f"mu_S {mu:g}, {rho / 1e3:g} g/cc")
         unit = "T_c sqrt(rho_B / (g/cc)) (h)" if scaled else "period (h)"
         ax1.set_xlabel("interparticle cohesion c (Pa)")
         ax1.set_ylabel(unit)

@@ -149,6 +149,7 @@ def main(argv=None) -> int:
     ap.add_argument("--per-piece", type=int, default=2,
                     help="samples in each busy piece (default 2)")
     ap.add_argument("--no-holds", action="store_true", help="sample the path only")
+    ap.add_argument("--no-path", action="store_true", help="sample the holds only")
     ap.add_argument("--workdir", default=None)
     a = ap.parse_args(argv)
 
@@ -160,7 +161,8 @@ def main(argv=None) -> int:
         p["busy"] = p["evals"] > a.busy or p["drop"] > 0.01
     quiet = [p for p in pieces if not p["busy"]]
     idx = np.linspace(0, len(quiet) - 1, a.quiet_samples + 2)[1:-1] if quiet else []
-    picks = [quiet[int(round(i))] for i in idx] + [p for p in pieces if p["busy"]]
+    picks = [] if a.no_path else ([quiet[int(round(i))] for i in idx]
+                                  + [p for p in pieces if p["busy"]])
     work = Path(a.workdir or tempfile.mkdtemp(prefix="case_cost_"))
     work.mkdir(parents=True, exist_ok=True)
 

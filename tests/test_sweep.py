@@ -801,6 +801,32 @@ def test_publish_copies_the_record_with_compact_curves_and_collects_it(tmp_path)
 
 
 @pytest.mark.unit
+def test_publishing_part_of_a_records_grid_keeps_the_whole_grid(tmp_path):
+    """A sweep run over a subset of a record's grid (another grid file in the record's outdir)
+    publishes its cases into the record without shrinking the record's grid: sweep.json keeps
+    the record's cases in their order, adds the sweep's new ones, and the table counts the
+    cases against the whole grid; a record of another preset is replaced, not merged."""
+    src, dest = tmp_path / "sw", tmp_path / "record"
+    whole = [dict(mu_s=m, beta=0.5, c=0.0, sigma3=s3) for m in (0.3, 0.5) for s3 in (5e4, 1e5)]
+    part = [whole[3], whole[1], dict(mu_s=1.0, beta=0.5, c=0.0, sigma3=5e4)]
+    meta = dict(kind="triaxial", runner=None, preset="test")
+    sweep.write_json_atomic(dest / "sweep.json", dict(meta, cases=whole))
+    sweep.write_json_atomic(src / "sweep.json", dict(meta, cases=part))
+    for case in part[:2]:
+        i1, sj = cohesionless_failure(case["sigma3"], 40.0)
+        sweep.write_json_atomic(sweep.result_path(src, case), dict(params=case, result=dict(
+            I1=i1, sqrtJ2=sj, E=1e8, nu=0.25)))
+    agg = sweep.publish(src, dest)
+    kept = json.loads((dest / "sweep.json").read_text())["cases"]
+    assert kept == whole + [part[2]]
+    assert agg["n_results"] == 2 and agg["n_cases"] == 5
+    # another preset: the sweep's grid replaces the record's
+    sweep.write_json_atomic(src / "sweep.json", dict(meta, preset="low", cases=part))
+    sweep.publish(src, dest)
+    assert json.loads((dest / "sweep.json").read_text())["cases"] == part
+
+
+@pytest.mark.unit
 def test_publish_carries_the_body_and_a_resumed_record_runs_on_it(tmp_path):
     """publish writes each prepared body as body.data.gz (same bytes on every publish) and
     bodies.load_report, on the record copied elsewhere, restores body.data bit for bit, so

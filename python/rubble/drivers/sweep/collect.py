@@ -15,8 +15,8 @@ import numpy as np
 from ...analysis.published import PRESSURES as PUBLISHED_PRESSURES
 from ...analysis.published import lookup
 from .cases import SPINUP_PRESETS
-from .grid import OPTIONAL_KEYS, SPINUP_SOLVER_KEYS
-from .run import result_path
+from .grid import OPTIONAL_KEYS, SPINUP_SOLVER_KEYS, case_id
+from .run import result_path, write_json_atomic
 
 __all__ = ["finished_results", "collect", "publish", "body_semi_axes", "theory_figure",
            "compare"]
@@ -147,6 +147,23 @@ PUBLISHED_CURVE_COLUMNS = ("step", "eps1", "eps_v", "sigma1", "sigma2", "sigma3"
 PUBLISHED_CURVE_ROWS = 800
 
 
+def merged_grid(src: Path, dest: Path) -> dict:
+    """The grid a record keeps when a sweep is published into it: the sweep's own, or, when the
+    record already holds a grid of the same kind, preset and runner, the record's cases followed
+    by the sweep's cases it lacks. A sweep run over part of a record's grid (a subset grid in
+    the record's outdir, such as inputs/sweeps/triaxial_table1.json in the paper triaxial
+    record's) then leaves the record's grid whole instead of shrinking it to the part."""
+    new = json.loads(Path(src).read_text())
+    if not Path(dest).is_file():
+        return new
+    old = json.loads(Path(dest).read_text())
+    if any(old.get(k) != new.get(k) for k in ("kind", "preset", "runner")):
+        return new
+    have = {case_id(c) for c in old["cases"]}
+    return dict(new, cases=list(old["cases"]) + [c for c in new["cases"]
+                                                 if case_id(c) not in have])
+
+
 def publish(outdir: Path, dest: Path, keep_restarts: int = 4) -> dict:
     """Copy a sweep's record into ``dest`` (a folder of docs/results) and collect it there.
 
@@ -171,7 +188,8 @@ def publish(outdir: Path, dest: Path, keep_restarts: int = 4) -> dict:
 
     outdir, dest = Path(outdir), Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
-    shutil.copy(outdir / "sweep.json", dest / "sweep.json")
+    write_json_atomic(dest / "sweep.json", merged_grid(outdir / "sweep.json",
+                                                       dest / "sweep.json"))
     meta, results = finished_results(outdir)
     for r in results:
         src = result_path(outdir, r["params"])

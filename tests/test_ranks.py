@@ -34,6 +34,7 @@ RANKS = (3, 4, 8)
 # covers the 2-D cut
 TRIAXIAL_RANKS = (3, 8)
 PATH_VARS = dict(rate=0.3, t_max=600, thermo_every=100, dump_every=500, restart_every=10**6)
+BALANCED = "2balanced"
 
 
 def _quiet(*a, **k):
@@ -52,15 +53,18 @@ def tiny_paths(tmp_path_factory):
     4 h, then spin up at 0.3 s/s; on 1 rank and on each of RANKS."""
     base = tmp_path_factory.mktemp("ranks_spinup")
     out = {}
-    for p in (1,) + RANKS:
-        s = spinup.run_spinup(base / f"np{p}", "tiny", base / "bodies", PATH_VARS, nprocs=p,
-                              log=_quiet)
-        out[p] = dict(summary=s, path=spinup.read_path(base / f"np{p}"),
-                      frames=_frames(base / f"np{p}" / "atoms.dump"))
+    # BALANCED: 2 ranks whose cut fix balance moves (checked every 20 steps, threshold 1.0: at
+    # any imbalance): the atoms, their contact histories and stored fields change ranks
+    for p, name, extra in [(p, p, {}) for p in (1,) + RANKS] + [
+            (2, BALANCED, dict(balance=20, balance_thresh=1.0))]:
+        s = spinup.run_spinup(base / f"np{name}", "tiny", base / "bodies",
+                              dict(PATH_VARS, **extra), nprocs=p, log=_quiet)
+        out[name] = dict(summary=s, path=spinup.read_path(base / f"np{name}"),
+                         frames=_frames(base / f"np{name}" / "atoms.dump"))
     return out
 
 
-@pytest.mark.parametrize("nprocs", RANKS)
+@pytest.mark.parametrize("nprocs", RANKS + (BALANCED,))
 def test_spinup_path_on_many_ranks_agrees_with_one(tiny_paths, nprocs):
     ref, got = tiny_paths[1], tiny_paths[nprocs]
     a, b = ref["path"], got["path"]
@@ -88,6 +92,12 @@ def test_spinup_path_on_many_ranks_agrees_with_one(tiny_paths, nprocs):
     assert all(np.array_equal(f["cc"], g["cc"]) for f, g in zip(fa, fb))
     # and the path did move the body (a real comparison, not of a body at rest)
     assert np.abs(fa[-1]["x"] - fa[0]["x"]).max() > 1e-4 * size
+    if nprocs == BALANCED:
+        # fix balance ran: it found the even cut unbalanced (f_bal[3], the imbalance before the
+        # last rebalance, > 1) and moved it to a better split (f_bal, after it)
+        before, after = np.asarray(b["f_bal[3]"]), np.asarray(b["f_bal"])
+        assert before.max() > 1.0 and after.min() < before.max()
+        assert np.all(after <= before + 1e-12)
 
 
 @pytest.fixture(scope="module")

@@ -60,17 +60,14 @@ def run_steps(log: Path) -> int:
 
 
 def local_vars(v: dict, case: Path) -> dict:
-    """The case's deck variables, with the body and params files found again when the case was
-    moved (a published record): by name under the sweep's ``bodies/``."""
+    """The case's deck variables, with the body and params files found again by name under the
+    sweep's ``bodies/`` when the sweep's directory was moved or copied (its manifests keep the
+    absolute paths it ran with)."""
     v = dict(v)
     for k in ("body", "params"):
         if k in v and not Path(v[k]).is_file():
             p = Path(v[k])
-            alt = case.parents[1] / "bodies" / p.parent.name / p.name
-            if not alt.is_file() and alt.with_suffix(alt.suffix + ".gz").is_file():
-                from rubble.io import gunzip_file
-                gunzip_file(alt.with_suffix(alt.suffix + ".gz"), alt)
-            v[k] = str(alt)
+            v[k] = str(case.parents[1] / "bodies" / p.parent.name / p.name)
     return v
 
 
@@ -156,7 +153,7 @@ def main(argv=None) -> int:
     case = Path(a.case)
     man, pieces = path_pieces(case)
     pv = local_vars(man["variables"], case)
-    rdir = case / "path" / "restart"
+    restarts = S.restart_steps(case / "path")
     for p in pieces:
         p["busy"] = p["evals"] > a.busy or p["drop"] > 0.01
     quiet = [p for p in pieces if not p["busy"]]
@@ -169,12 +166,10 @@ def main(argv=None) -> int:
     print(f"case {case.name}: {len(pieces)} path pieces ({sum(p['busy'] for p in pieces)} in "
           f"the settling or the failure), {pieces[-1]['end']:,} steps; ranks {a.ranks}, {a.steps} steps "
           f"a sample; work in {work}")
-    avail = sorted(int(m.group(1)) for f in rdir.glob("spin.*.rst")
-                   if (m := re.match(r"spin\.(\d+)\.rst$", f.name)))
 
     def at(step):
-        """The restart file of the path nearest to ``step``."""
-        return min(avail, key=lambda s: abs(s - step)) if avail else None
+        """The step of the path's restart file nearest to ``step``."""
+        return min(restarts, key=lambda s: abs(s - step)) if restarts else None
 
     # the samples of each piece: the quiet ones at its middle, a busy piece's at the
     # midpoints of --per-piece equal parts (its cost rises as the failure goes on)
@@ -188,7 +183,7 @@ def main(argv=None) -> int:
     print("|---|---:|---:|" + "---:|" * len(a.ranks) + "---:|")
     for p in picks:
         for s0 in p["samples"]:
-            ms = [sample(pv, rdir / f"spin.{s0}.rst", a.steps, n, work) for n in a.ranks]
+            ms = [sample(pv, restarts[s0], a.steps, n, work) for n in a.ranks]
             rates[s0] = ms
             kind = "path, busy" if p["busy"] else "path, quiet"
             print(f"| {kind} | {s0:,} | {p['evals']:.1f} | "

@@ -50,7 +50,8 @@ def _frames(path: Path):
 @pytest.fixture(scope="module")
 def tiny_paths(tmp_path_factory):
     """The in.spinup path of the tiny body (prepared once on 1 rank) for 2,000 steps: settle at
-    4 h, then spin up at 0.3 s/s; on 1 rank and on each of RANKS."""
+    4 h, then spin up at 0.3 s/s; on 1 rank, on each of RANKS, and on 2 ranks with the cut
+    load-balanced (BALANCED)."""
     base = tmp_path_factory.mktemp("ranks_spinup")
     out = {}
     # BALANCED: 2 ranks whose cut fix balance moves (checked every 20 steps, threshold 1.0: at
